@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import inspect
 import multiprocessing
 import os
 import signal
@@ -30,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from agents.processes import SINGLE_THREADED, environment
-from agents.registry import check_name, make_agent
+from agents.registry import agent_class, check_name, make_agent
 from reports.records import EPISODE_COLUMNS, STEP_COLUMNS, append_rows, drop_unrecorded_steps, load_episodes, recorded_keys
 
 EPISODES_FILE = "episodes.csv"
@@ -43,7 +44,7 @@ Observer = Callable[[dict[str, Any]], None]
 
 
 class EvaluationError(ValueError):
-    """A sweep that cannot run as asked (nothing to do, other weights in the records, a busy folder)."""
+    """A sweep that cannot run as asked (nothing to do, other weights or options in the records, a busy folder)."""
 
 
 def episode_seed(objects: int, scene: int, suite_seed: int) -> int:
@@ -88,11 +89,31 @@ def weights_id(agent: Any, options: Mapping[str, Any]) -> str:
     return checkpoint_id(getattr(loaded, "directory", None) or options.get("checkpoint"))
 
 
+def options_id(agent_name: str, options: Mapping[str, Any]) -> str:
+    """The `options` column: the constructor options other than the checkpoint that differ from their defaults.
+
+    Sorted `name=value` pairs joined by spaces, "" when all are defaults, so `tau1=0.5` (the default) and no
+    --tau1 agree. Numbers for a float parameter are written as floats (`tau1=1` and `tau1=1.0` agree).
+    """
+    defaults = {name: parameter.default for name, parameter in inspect.signature(agent_class(agent_name)).parameters.items()
+                if parameter.default is not inspect.Parameter.empty}
+    pairs = []
+    for name in sorted(options):
+        value, default = options[name], defaults.get(name, inspect.Parameter.empty)
+        if name == "checkpoint" or value == default:
+            continue
+        if isinstance(value, int | float) and not isinstance(value, bool) and isinstance(default, float):
+            value = float(value)
+        pairs.append(f"{name}={value}")
+    return " ".join(pairs)
+
+
 def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int, checkpoint: str = "",
-                observer: Observer | None = None) -> tuple[Row, list[Row]]:
+                observer: Observer | None = None, options: str = "") -> tuple[Row, list[Row]]:
     """Play scene (objects, scene, suite_seed) with `agent` on its wrapped `env`; returns (episode row, step rows).
 
-    `observer(info)` (for demos) is called after the reset and after every motion.
+    `checkpoint` and `options` are the row's `weights_id` and `options_id`. `observer(info)` (for demos) is
+    called after the reset and after every motion.
     """
     start = time.perf_counter()
     if hasattr(agent, "begin_episode"):
@@ -121,6 +142,7 @@ def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int,
         "success": bool(info["success"]), "motions": len(steps), "reason": info["reason"],
         "target": first["target_name"], "target_visible_fraction": float(first["target_visible_fraction"]),
         **counts, "wall_time_s": round(time.perf_counter() - start, 3), "checkpoint": checkpoint,
+        "options": options,
     }
     return episode, steps
 
@@ -147,6 +169,8 @@ class _Setup:
     suite_seed: int = 0
     image_size: tuple[int, int] = (640, 480)
     checkpoint: str = ""
+    options: str = ""
+    """`options_id(agent_name, agent_options)`, recorded with every episode."""
 
 
 class _Runner:
@@ -165,7 +189,8 @@ class _Runner:
                                                      image_size=self.setup.image_size)
         # Wrap per episode: an agent keeps a handle on the env it last wrapped.
         env = self.agent.wrap(self.envs[objects])
-        return run_episode(self.agent, env, objects, scene, self.setup.suite_seed, self.setup.checkpoint)
+        return run_episode(self.agent, env, objects, scene, self.setup.suite_seed, self.setup.checkpoint,
+                           options=self.setup.options)
 
     def close(self) -> None:
         for env in self.envs.values():
@@ -249,9 +274,10 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     done = recorded_keys(episodes_path)
     options = dict(agent_options or {})
     agent = build_agent(agent_name, options)  # bad options fail here, before any worker starts
-    setup = _Setup(agent_name, options, suite_seed, tuple(image_size), weights_id(agent, options))
+    setup = _Setup(agent_name, options, suite_seed, tuple(image_size), weights_id(agent, options),
+                   options_id(agent_name, options))
     if done:
-        _check_same_weights(load_episodes(episodes_path), setup)
+        _check_same_agent(load_episodes(episodes_path), setup)
     todo = [(n, s) for n in objects for s in range(scenes) if (agent_name, n, s, suite_seed) not in done]
     if todo:
         out.mkdir(parents=True, exist_ok=True)
@@ -261,13 +287,15 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     return summary(load_episodes(episodes_path), agent_name, objects, scenes, suite_seed)
 
 
-def _check_same_weights(episodes: pd.DataFrame, setup: _Setup) -> None:
-    """Resuming with other weights would mix two agents under one name."""
+def _check_same_agent(episodes: pd.DataFrame, setup: _Setup) -> None:
+    """Resuming with other weights or options would mix two agents under one name (the key has neither)."""
     mine = episodes[(episodes.agent == setup.agent_name) & (episodes.suite_seed == setup.suite_seed)]
-    others = sorted(set(mine.checkpoint) - {setup.checkpoint})
-    if others:
-        raise EvaluationError(f"the records hold {setup.agent_name} episodes of checkpoint {others[0] or '(none)'!r}, "
-                              f"not {setup.checkpoint or '(none)'!r}; use another output folder")
+    for column, what, empty in (("checkpoint", "checkpoint", "(none)"), ("options", "options", "(defaults)")):
+        mine_value = getattr(setup, column)
+        others = sorted(set(mine[column]) - {mine_value})
+        if others:
+            raise EvaluationError(f"the records hold {setup.agent_name} episodes of {what} {others[0] or empty!r}, "
+                                  f"not {mine_value or empty!r}; use another output folder")
 
 
 def _sweep(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: Any, out: Path,

@@ -9,6 +9,14 @@ import difflib
 import importlib
 import importlib.util
 from dataclasses import dataclass
+from pathlib import Path
+
+SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+"""Mirrors `agents.xpgrl.SHIPPED_CHECKPOINTS` (that module imports torch): `<folder>/config.json` per shipped agent."""
+CHECKPOINT_CONFIG = "config.json"
+"""Mirrors `agents.checkpoint.CONFIG`: the file every checkpoint folder has."""
+
+READY, NEEDS_CHECKPOINT, PLANNED = "ready", "needs checkpoint", "planned"
 
 
 @dataclass(frozen=True)
@@ -16,15 +24,20 @@ class AgentEntry:
     entry_point: str
     """"module:Class" implementing the agent."""
     summary: str
+    checkpoint: str | None = None
+    """Folder in `SHIPPED_CHECKPOINTS` the agent loads when no checkpoint is given; None if it needs no weights."""
 
 
 AGENTS: dict[str, AgentEntry] = {
     "xpgrl": AgentEntry("agents.xpgrl:XPGRLAgent",
-                        "PPO outputs thresholds (tau1, tau2); Algorithm 1 picks grasp / remove occluder / NBV"),
+                        "PPO outputs thresholds (tau1, tau2); Algorithm 1 picks grasp / remove occluder / NBV",
+                        checkpoint="xpgrl"),
     "xpgrl-no-pg": AgentEntry("agents.ablations:NoPriorityGuidanceAgent",
-                              "ablation: the same network picks the primitive directly (no priority guidance)"),
+                              "ablation: the same network picks the primitive directly (no priority guidance)",
+                              checkpoint="xpgrl-no-pg"),
     "xpgrl-no-nbv": AgentEntry("agents.ablations:NoNBVAgent",
-                               "ablation: thresholds, NBV disabled; nothing feasible = failure"),
+                               "ablation: thresholds, NBV disabled; nothing feasible = failure",
+                               checkpoint="xpgrl-no-nbv"),
     "vpg": AgentEntry("agents.vpg:TargetOrientedVPGAgent",
                       "Target-Oriented VPG: push and grasp pixel-wise Q-maps with the target mask"),
     "hierarchical": AgentEntry("agents.hierarchical:HierarchicalAgent",
@@ -54,6 +67,25 @@ def is_available(name: str) -> bool:
     """Whether the agent's module exists in this install (checked without importing it)."""
     module = AGENTS[check_name(name)].entry_point.split(":")[0]
     return importlib.util.find_spec(module) is not None
+
+
+def has_shipped_checkpoint(name: str) -> bool:
+    """Whether the agent needs no shipped checkpoint, or its folder is there (checked without importing torch)."""
+    folder = AGENTS[check_name(name)].checkpoint
+    return folder is None or (SHIPPED_CHECKPOINTS / folder / CHECKPOINT_CONFIG).is_file()
+
+
+def status(name: str) -> str:
+    """READY (runs as is), NEEDS_CHECKPOINT (implemented, but its shipped checkpoint is missing) or PLANNED."""
+    if not is_available(name):
+        return PLANNED
+    return READY if has_shipped_checkpoint(name) else NEEDS_CHECKPOINT
+
+
+def train_hint(name: str) -> str:
+    """How to get a checkpoint for an agent without a shipped one, and how to pass it."""
+    return (f"train one with `xpgrl train --agent {name} --steps 10000 --seed 0` and pass "
+            f"--checkpoint runs/{name}-seed0/final")
 
 
 def agent_class(name: str) -> type:

@@ -19,11 +19,17 @@ KEY_COLUMNS: tuple[str, ...] = ("agent", "objects", "scene", "suite_seed")
 
 EPISODE_COLUMNS: tuple[str, ...] = (
     *KEY_COLUMNS, "success", "motions", "reason", "target", "target_visible_fraction",
-    "grasps", "removals", "pushes", "camera_moves", "infeasible", "wall_time_s", "checkpoint",
+    "grasps", "removals", "pushes", "camera_moves", "infeasible", "wall_time_s", "checkpoint", "options",
 )
 """`grasps` .. `camera_moves` count executed motions per primitive and `infeasible` the motions that
 had nothing to act on, so the five add up to `motions`. `checkpoint` is a short id of the weights
-("" for agents without any); `reason` is the env's end reason (success, motion_limit, ...)."""
+("" for agents without any); `options` the agent's other constructor options that differ from their
+defaults, as space-separated `name=value` ("" = all defaults, e.g. `tau1=0.3` for fixed-threshold);
+`reason` is the env's end reason (success, motion_limit, ...)."""
+
+ADDED_COLUMNS: dict[str, str] = {"options": ""}
+"""Columns added after files were first written, with the value an older file without them means.
+Such files load with the value filled in, and are rewritten with the column before anything is appended."""
 
 STEP_COLUMNS: tuple[str, ...] = (
     *KEY_COLUMNS, "step", "action", "q_target", "q_occlude", "tau1", "tau2", "branch", "acted_on",
@@ -37,7 +43,7 @@ _KINDS: dict[str, str] = {
     "agent": "str", "objects": "int", "scene": "int", "suite_seed": "int", "success": "bool",
     "motions": "int", "reason": "str", "target": "str", "target_visible_fraction": "float",
     "grasps": "int", "removals": "int", "pushes": "int", "camera_moves": "int", "infeasible": "int",
-    "wall_time_s": "float", "checkpoint": "str", "step": "int", "action": "str", "q_target": "float?",
+    "wall_time_s": "float", "checkpoint": "str", "options": "str", "step": "int", "action": "str", "q_target": "float?",
     "q_occlude": "float?", "tau1": "float?", "tau2": "float?", "branch": "str", "acted_on": "int?",
     "action_succeeded": "bool", "reward": "float", "lifted": "int?", "removed": "str", "displaced": "str",
 }
@@ -56,8 +62,8 @@ def append_rows(path: Path, rows: Iterable[Mapping[str, Any]], columns: Sequence
     """
     path = Path(path)
     new = not path.exists() or path.stat().st_size == 0
-    if not new:
-        _check_header(path, columns)
+    if not new and _check_header(path, columns) != list(columns):
+        _replace(path, _read_raw(path, columns))  # an older file: add the missing columns first
     # object dtype: an int column with empty cells stays "3", not "3.0".
     text = pd.DataFrame(list(rows), columns=list(columns), dtype=object).to_csv(index=False, header=new,
                                                                              lineterminator="\n")
@@ -108,12 +114,17 @@ def drop_unrecorded_steps(steps_path: Path, keys: set[tuple[str, int, int, int]]
     keep = [key in keys for key in typed[list(KEY_COLUMNS)].itertuples(index=False, name=None)]
     dropped = len(keep) - sum(keep)
     if dropped:
-        scratch = steps_path.with_name(f".{steps_path.name}.tmp")
-        raw[keep].to_csv(scratch, index=False, lineterminator="\n")
-        with open(scratch, "rb+") as handle:
-            os.fsync(handle.fileno())
-        os.replace(scratch, steps_path)
+        _replace(steps_path, raw[keep])
     return dropped
+
+
+def _replace(path: Path, raw: pd.DataFrame) -> None:
+    """Write `raw` (text cells) to `path` atomically: a scratch file, fsync, rename."""
+    scratch = path.with_name(f".{path.name}.tmp")
+    raw.to_csv(scratch, index=False, lineterminator="\n")
+    with open(scratch, "rb+") as handle:
+        os.fsync(handle.fileno())
+    os.replace(scratch, path)
 
 
 def load_records(path: Path, columns: Sequence[str]) -> pd.DataFrame:
@@ -121,23 +132,31 @@ def load_records(path: Path, columns: Sequence[str]) -> pd.DataFrame:
     return _typed(_read_raw(Path(path), columns), columns, Path(path))
 
 
-def _check_header(path: Path, columns: Sequence[str]) -> None:
+def _check_header(path: Path, columns: Sequence[str]) -> list[str]:
+    """The file's columns: `columns`, or `columns` without the ADDED_COLUMNS (an older file); else RecordsError."""
     with open(path, encoding="utf-8", errors="replace") as handle:
         header = handle.readline().rstrip("\r\n")
-    if header != ",".join(columns):
-        raise RecordsError(f"{path}: not an xpgrl records file with columns {', '.join(columns[:4])}, ... "
-                           f"(header {header[:60]!r})")
+    older = [c for c in columns if c not in ADDED_COLUMNS]
+    for accepted in (list(columns), older):
+        if header == ",".join(accepted):
+            return accepted
+    raise RecordsError(f"{path}: not an xpgrl records file with columns {', '.join(columns[:4])}, ... "
+                       f"(header {header[:60]!r})")
 
 
 def _read_raw(path: Path, columns: Sequence[str]) -> pd.DataFrame:
-    """Every cell as text, exactly as written."""
+    """Every cell as text, exactly as written; columns an older file lacks hold their ADDED_COLUMNS value."""
     if path.stat().st_size == 0:
         return pd.DataFrame(columns=list(columns), dtype=str)
     _check_header(path, columns)
     try:
-        return pd.read_csv(path, dtype=str, keep_default_na=False, na_filter=False)
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False, na_filter=False)
     except (pd.errors.ParserError, UnicodeDecodeError) as error:
         raise RecordsError(f"{path}: damaged records file ({str(error).strip().splitlines()[-1]})") from None
+    for column in columns:
+        if column not in raw:
+            raw[column] = ADDED_COLUMNS[column]
+    return raw[list(columns)]
 
 
 def _typed(raw: pd.DataFrame, columns: Sequence[str], path: Path) -> pd.DataFrame:

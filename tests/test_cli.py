@@ -39,6 +39,63 @@ def test_agents_lists_every_registered_name(capsys):
         assert name in out
 
 
+def test_agents_imports_nothing_heavy():
+    code = ("import sys; from xpgrl_cli.app import main\n"
+            "try:\n    main(['agents'])\nexcept SystemExit as e:\n    assert e.code == 0\n"
+            "heavy = [m for m in ('torch', 'pybullet', 'open3d', 'stable_baselines3', 'cv2', 'agents.xpgrl') "
+            "if m in sys.modules]\n"
+            "assert not heavy, heavy")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert "ready" in result.stdout
+
+
+def test_agent_status_follows_the_shipped_checkpoint(tmp_path, monkeypatch, capsys):
+    from agents import registry
+
+    monkeypatch.setattr(registry, "SHIPPED_CHECKPOINTS", tmp_path)
+    monkeypatch.setitem(registry.AGENTS, "fake-learned",
+                        registry.AgentEntry("agents.references:RandomAgent", "fake learned agent", checkpoint="fake"))
+    monkeypatch.setitem(registry.AGENTS, "fake-planned",
+                        registry.AgentEntry("agents.no_such_module:Agent", "fake planned agent"))
+    assert registry.status("fake-learned") == registry.NEEDS_CHECKPOINT
+    assert registry.status("fake-planned") == registry.PLANNED
+    assert registry.status("random") == registry.READY  # no checkpoint needed
+    code, out, _ = run(["agents"], capsys)
+    assert code == 0
+    line = next(line for line in out.splitlines() if line.startswith("fake-learned"))
+    assert "needs checkpoint" in line
+    assert "xpgrl train --agent fake-learned" in out
+    assert "planned" in next(line for line in out.splitlines() if line.startswith("fake-planned"))
+    (tmp_path / "fake").mkdir()
+    (tmp_path / "fake" / "config.json").write_text("{}")
+    assert registry.status("fake-learned") == registry.READY
+
+
+def test_registry_mirrors_the_checkpoint_layout():
+    # The registry replicates these paths to stay torch-free; they must agree with the loaders.
+    from agents import registry
+    from agents.checkpoint import CONFIG
+    from agents.xpgrl import SHIPPED_CHECKPOINTS, PPOAgent
+
+    assert registry.CHECKPOINT_CONFIG == CONFIG and registry.SHIPPED_CHECKPOINTS == SHIPPED_CHECKPOINTS
+    for name, entry in registry.AGENTS.items():
+        if registry.is_available(name):
+            learned = issubclass(registry.agent_class(name), PPOAgent)
+            assert entry.checkpoint == (name if learned else None), name
+
+
+def test_eval_without_a_shipped_checkpoint_says_how_to_train(tmp_path, monkeypatch, capsys):
+    from agents import registry
+
+    monkeypatch.setattr(registry, "SHIPPED_CHECKPOINTS", tmp_path / "none")
+    code, _, err = run(["eval", "--agent", "xpgrl", "--objects", "3", "--scenes", "1", "--out", str(tmp_path / "o")],
+                       capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "no checkpoint shipped" in err and "xpgrl train --agent xpgrl" in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_scene_writes_pictures(tmp_path, capsys):
     out = tmp_path / "scene"
     code, stdout, err = run(["scene", "--objects", "6", "--scene", "2", "--suite-seed", "1", "--out", str(out)], capsys)

@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from agents.evaluation import EvaluationError, evaluate, run_episode
+from agents.evaluation import EvaluationError, evaluate, options_id, run_episode
 from agents.registry import make_agent
 from reports.records import (
     EPISODE_COLUMNS,
@@ -70,7 +70,7 @@ def test_run_episode_rows_follow_the_schema(tmp_path):
             episode, steps = run_episode(agent, agent.wrap(env), 4, scene, 0)
             assert list(episode) == list(EPISODE_COLUMNS) and all(list(s) == list(STEP_COLUMNS) for s in steps)
             assert episode["agent"] == name and episode["motions"] == len(steps) >= 1
-            assert episode["checkpoint"] == "" and episode["target"]
+            assert episode["checkpoint"] == "" and episode["options"] == "" and episode["target"]
             append_rows(tmp_path / "episodes.csv", [episode], EPISODE_COLUMNS)
             append_rows(tmp_path / "steps.csv", steps, STEP_COLUMNS)
     finally:
@@ -160,10 +160,46 @@ def test_resuming_with_other_weights_is_refused(tmp_path):
         evaluate("random", {}, objects=(3,), scenes=2, workers=1, out=out, progress=False, image_size=SMALL)
 
 
+def test_resuming_with_other_options_is_refused(tmp_path, capsys):
+    out = tmp_path / "eval"
+    evaluate("fixed-threshold", {"tau1": 0.5}, objects=(3,), scenes=1, workers=1, out=out, progress=False,
+             image_size=SMALL)
+    assert list(load_episodes(out / "episodes.csv").options) == [""]  # 0.5 is the default
+    before = (out / "episodes.csv").read_text()
+    code, _, err = run_cli(["eval", "--agent", "fixed-threshold", "--tau1", "0.3", "--objects", "3", "--scenes", "2",
+                            "--workers", "1", "--image-size", "160x120", "--no-progress", "--out", str(out)], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "options '(defaults)', not 'tau1=0.3'" in err and "another output folder" in err
+    assert (out / "episodes.csv").read_text() == before
+    # The same options spelled otherwise (no --tau1) resume: nothing to play.
+    evaluate("fixed-threshold", {}, objects=(3,), scenes=1, workers=1, out=out, progress=False, image_size=SMALL)
+    assert (out / "episodes.csv").read_text() == before
+
+
+def test_options_id_names_what_differs_from_the_defaults():
+    assert options_id("fixed-threshold", {}) == options_id("fixed-threshold", {"tau1": 0.5, "tau2": 0.5}) == ""
+    assert options_id("fixed-threshold", {"tau2": 1, "tau1": 0.3, "checkpoint": "x"}) == "tau1=0.3 tau2=1.0"
+    assert options_id("random", {"seed": 3}) == "seed=3"
+
+
+def test_episodes_csv_without_the_options_column_still_loads_and_grows(tmp_path):
+    older = [c for c in EPISODE_COLUMNS if c != "options"]
+    path = tmp_path / "episodes.csv"
+    path.write_text(",".join(older) + "\nrandom,3,0,0,True,1,target_lifted,a,0.5,1,0,0,0,0,1.0,\n")
+    assert list(load_episodes(path).options) == [""] and recorded_keys(path) == {("random", 3, 0, 0)}
+    row = dict(zip(EPISODE_COLUMNS, ["fixed-threshold", 3, 0, 0, False, 2, "motion_limit", "b", 0.25, 1, 1, 0, 0,
+                                     0, 2.0, "", "tau1=0.3"], strict=True))
+    append_rows(path, [row], EPISODE_COLUMNS)
+    assert path.read_text().splitlines()[0] == ",".join(EPISODE_COLUMNS)  # rewritten with the column first
+    episodes = load_episodes(path)
+    assert list(episodes.agent) == ["fixed-threshold", "random"] and list(episodes.options) == ["tau1=0.3", ""]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
 @pytest.mark.parametrize("content", [
     "scene,agent\n1,2\n",                                  # foreign header
     ",".join(EPISODE_COLUMNS) + "\nrandom,3,zero,0\n",     # damaged row
-    ",".join(EPISODE_COLUMNS) + "\n" + "random,3,0,0,True,1,success,a,0.5,1,0,0,0,0,1.0,\n" * 2,  # duplicate
+    ",".join(EPISODE_COLUMNS) + "\n" + "random,3,0,0,True,1,success,a,0.5,1,0,0,0,0,1.0,,\n" * 2,  # duplicate
 ])
 def test_damaged_episodes_csv_is_one_line_error(tmp_path, capsys, content):
     out = tmp_path / "eval"

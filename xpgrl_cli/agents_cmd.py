@@ -6,9 +6,11 @@ import typer
 
 
 def agents() -> None:
-    """List the registered agents and whether each is implemented in this install."""
-    from agents.registry import AGENTS, is_available
+    """List the registered agents: ready, needs checkpoint (not shipped; how to train one) or planned."""
+    from agents.registry import AGENTS, NEEDS_CHECKPOINT, status, train_hint
 
     for name, entry in AGENTS.items():
-        state = "ready" if is_available(name) else "planned"
-        typer.echo(f"{name:<16} {state:<8} {entry.summary}")
+        state = status(name)
+        typer.echo(f"{name:<16} {state:<16} {entry.summary}")
+        if state == NEEDS_CHECKPOINT:
+            typer.echo(f"{'':<16} {'':<16} no checkpoint shipped: {train_hint(name)}")

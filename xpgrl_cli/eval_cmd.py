@@ -27,7 +27,7 @@ def parse_image_size(text: str) -> tuple[int, int]:
 
 def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2: float | None) -> dict[str, Any]:
     """The agent's constructor options from the command line; a one-line error for a bad combination."""
-    from agents.registry import UnknownAgentError, check_name, is_available
+    from agents.registry import NEEDS_CHECKPOINT, UnknownAgentError, check_name, is_available, status, train_hint
 
     try:
         check_name(agent)
@@ -35,6 +35,8 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
         raise typer.BadParameter(str(error)) from None
     if not is_available(agent):
         raise typer.BadParameter(f"agent {agent!r} is registered but not implemented yet")
+    if checkpoint is None and status(agent) == NEEDS_CHECKPOINT:
+        raise typer.BadParameter(f"no checkpoint shipped for {agent!r}; {train_hint(agent)}")
     options: dict[str, Any] = {}
     if checkpoint is not None:
         if not checkpoint.exists():
@@ -77,6 +79,7 @@ def eval_command(
     """Play every (object count, scene) pair, appending to OUT/episodes.csv and OUT/steps.csv.
 
     Episodes already in OUT (same agent, objects, scene, suite seed) are skipped: a sweep resumes.
+    An OUT whose records of this agent and suite seed used other weights or options (--tau1, --tau2) is refused.
     """
     counts = parse_counts(objects)
     size = parse_image_size(image_size)
