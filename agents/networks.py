@@ -56,6 +56,10 @@ def network_config() -> dict[str, Any]:
         "activation_fn": "Tanh",
         "ortho_init": True,  # orthogonal weights, zero biases
         "normalize_images": False,  # VecNormalize already normalises the observations
+        # Initial Gaussian std exp(-1) = 0.37 on the [-1, 1] threshold box (SB3's default, 1.0, clips about
+        # a third of the sampled thresholds to 0 or 1, so early rollouts say little about the mean).
+        # Discrete policies (the no-pg ablation) have no std and ignore it.
+        "log_std_init": -1.0,
     }
 
 
@@ -73,4 +77,5 @@ def policy_kwargs(config: dict[str, Any]) -> dict[str, Any]:
         "activation_fn": ACTIVATIONS[activation],
         "ortho_init": bool(config["ortho_init"]),
         "normalize_images": bool(config["normalize_images"]),
+        "log_std_init": float(config.get("log_std_init", 0.0)),  # configs written before it was a setting: SB3's 0
     }

@@ -15,7 +15,9 @@ import numpy as np
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, MoveCameraCommand, RemoveCommand
 from perception.frame import Frame
 from perception.nbv import NBVResult, candidate_views, next_best_view
-from perception.occlusion import GraspSummary, summarise
+from perception.grasp_types import Grasp
+from perception.grasps import GraspDetector
+from perception.occlusion import GraspSummary, summarise, target_and_occluder_scores
 from perception.tsdf import TargetTSDF
 
 
@@ -69,6 +71,10 @@ class PriorityPerception:
 
     Views are fused while the scene stands still; after a manipulation (grasp, removal, push) the
     TSDF starts again from the next frame, since fused surfaces of moved objects would be stale.
+
+    A grasp that failed without moving anything would be chosen again from the same unchanged scene,
+    every step to the motion limit; such grasps are remembered (`note_failed_grasp`) and candidates
+    like them are left out until something in the scene moves (`forget_failed_grasps`).
     """
 
     def __init__(self, use_nbv: bool = True, nbv_render_size: tuple[int, int] = (160, 120),
@@ -80,19 +86,38 @@ class PriorityPerception:
         self.tsdf: TargetTSDF | None = None
         self.frame: Frame | None = None
         self.summary: GraspSummary | None = None
+        self.detector = GraspDetector()
+        self.failed_grasps: list[tuple[int, np.ndarray]] = []
+        """(object id, grasp pose) of grasps that failed in the scene as it still stands."""
 
     def reset(self, frame: Frame) -> GraspSummary:
-        """Start a new map from `frame` (a new episode, or the scene was changed)."""
+        """Start a new map from `frame` (a new episode, or after a manipulation)."""
         self.tsdf = TargetTSDF() if self.use_nbv else None
         return self.update(frame)
+
+    def note_failed_grasp(self, object_id: int, pose: np.ndarray) -> None:
+        """Remember a grasp that failed and moved nothing (call before `reset` with the next frame)."""
+        self.failed_grasps.append((object_id, np.asarray(pose, dtype=np.float64)))
+
+    def forget_failed_grasps(self) -> None:
+        """The scene changed (or a new episode began): every grasp may work again."""
+        self.failed_grasps.clear()
 
     def update(self, frame: Frame) -> GraspSummary:
         """Fuse a new view of an unchanged scene and score its grasps."""
         if self.tsdf is not None:
             self.tsdf.integrate(frame.subsampled(self.tsdf_stride))
         self.frame = frame
-        self.summary = summarise(frame, frame.target_id)
+        grasps = [g for g in self.detector.detect(frame) if not self._like_a_failed_grasp(g)]
+        self.summary = target_and_occluder_scores(grasps, frame, frame.target_id, self.detector)
         return self.summary
+
+    def _like_a_failed_grasp(self, grasp: Grasp, distance: float = 0.01, degrees: float = 20.0) -> bool:
+        """Whether `grasp` is on an object whose grasp failed, within `distance` and `degrees` of it."""
+        cos = np.cos(np.radians(degrees))
+        return any(object_id == grasp.object_id and np.linalg.norm(pose[:3, 3] - grasp.pose[:3, 3]) <= distance
+                   and pose[:3, 2] @ grasp.pose[:3, 2] >= cos and abs(pose[:3, 0] @ grasp.pose[:3, 0]) >= cos
+                   for object_id, pose in self.failed_grasps)
 
     def next_best_view(self) -> NBVResult:
         """The candidate view with the best predicted target grasp quality (TSDF rendered, same scorer)."""

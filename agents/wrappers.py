@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.priority import SKILLS, Branch, Decision, PriorityPerception, choose_branch, is_manipulation, plan
-from envs.primitives import Command, InfeasibleCommand
+from envs.primitives import Command, GraspCommand, InfeasibleCommand, RemoveCommand
 from perception.odm import policy_observation
 
 POLICY_IMAGE_SIZE = (160, 120)
@@ -39,6 +39,7 @@ class _PriorityEnv(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         _, info = self.env.reset(seed=seed, options=options)
         frame = self.env.unwrapped.frame()
+        self.perception.forget_failed_grasps()
         self.perception.reset(frame)
         return policy_observation(frame, self.image_size), info
 
@@ -49,6 +50,11 @@ class _PriorityEnv(gym.Wrapper):
         frame = self.env.unwrapped.frame()
         if not (terminated or truncated):  # the next decision needs fresh scores
             if is_manipulation(command):
+                motion = info["motion"]
+                if motion["succeeded"] or motion["displaced"] or motion["removed"] or motion["lost"]:
+                    self.perception.forget_failed_grasps()
+                elif isinstance(command, (GraspCommand, RemoveCommand)) and decision.acted_on is not None:
+                    self.perception.note_failed_grasp(decision.acted_on, command.pose)
                 self.perception.reset(frame)
             else:
                 self.perception.update(frame)

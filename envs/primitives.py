@@ -13,10 +13,10 @@ import numpy as np
 
 from envs.simulation import WORKSPACE_HALF_EXTENT
 from envs.world import World
+from perception.grasp_types import PREGRASP_DISTANCE
 
 LIFT_HEIGHT = 0.15
 """Success: the object's lowest point ends at least this far above the table (the paper's 15 cm)."""
-PREGRASP_DISTANCE = 0.08
 REACH_RADIUS = 0.9
 """Horizontal reach of the floating hand from the workspace centre."""
 

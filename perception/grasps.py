@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from perception.frame import BACKGROUND_ID, Frame
-from perception.grasp_types import PANDA_HAND, Grasp, GripperGeometry
+from perception.grasp_types import PANDA_HAND, PREGRASP_DISTANCE, Grasp, GripperGeometry
 
 FEATURES: tuple[str, ...] = ("antipodal", "width_margin", "pad_overlap", "clearance", "verticality",
                              "visible_support", "height", "burden")
@@ -108,8 +108,8 @@ class GraspDetector:
     """Lowest world z any part of the hand may reach (the table top is z = 0)."""
     table_z: float = 0.003
     """Background points below this are table; the table is then tested as the plane z = 0."""
-    approach_distance: float = 0.05
-    """How far back along the approach the palm's sweep is checked."""
+    approach_distance: float = PREGRASP_DISTANCE
+    """How far back along the approach the palm's sweep is checked: the simulator's pre-grasp distance."""
     collision_margin: float = 0.003
     """Hand boxes are inflated by this in the collision tests, to cover the gaps between cloud points."""
     crop_margin: float = 0.06

@@ -113,3 +113,23 @@ def test_subsampled_frame_matches_a_render_at_its_intrinsics():
     direct = render(meshes, half.intrinsics, pose, target_id=1)
     assert half.depth.shape == (240, 320)
     assert np.array_equal(half.instance, direct.instance) and np.allclose(half.depth, direct.depth)
+
+
+def test_a_failed_grasp_is_not_chosen_again_until_the_scene_changes():
+    from perception.frame import REALSENSE_D435, look_at
+    from perception.raycast import MeshInstance, box_mesh, render
+
+    v, t = box_mesh((0.025, 0.025, 0.025))
+    meshes = [MeshInstance(v + [0.0, 0.0, 0.025], t, 1, (1.0, 0.0, 0.0))]
+    frame = render(meshes, REALSENSE_D435, look_at(np.array([0.3, 0.1, 0.45]), np.zeros(3)), target_id=1)
+    perception = PriorityPerception(use_nbv=False)
+    first = perception.reset(frame).best_target
+    assert first is not None
+    perception.note_failed_grasp(1, first.pose)
+    second = perception.reset(frame).best_target
+    assert second is not None and second.score <= first.score
+    assert (np.linalg.norm(second.pose[:3, 3] - first.pose[:3, 3]) > 0.01
+            or abs(second.pose[:3, 0] @ first.pose[:3, 0]) < np.cos(np.radians(20)))
+    perception.forget_failed_grasps()
+    again = perception.reset(frame).best_target
+    assert again is not None and np.allclose(again.pose, first.pose)
