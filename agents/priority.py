@@ -14,9 +14,9 @@ import numpy as np
 
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, MoveCameraCommand, RemoveCommand
 from perception.frame import Frame
-from perception.nbv import NBVResult, candidate_views, next_best_view
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector
+from perception.nbv import NBVResult, candidate_views, next_best_view
 from perception.occlusion import GraspSummary, summarise, target_and_occluder_scores
 from perception.tsdf import TargetTSDF
 

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
 PREGRASP_DISTANCE = 0.08
 """How far back along the approach a grasp starts (the simulator's pre-grasp, the detector's palm sweep)."""
 
