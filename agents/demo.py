@@ -16,7 +16,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from agents.evaluation import Row, build_agent, run_episode, weights_id
+from agents.evaluation import Row, build_agent, options_id, run_episode, weights_id
 
 PANEL_SIZE = (320, 240)
 """(width, height) of each of the two pictures: a 10-step GIF stays around 1-2 MB."""
@@ -115,7 +115,8 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
 
     try:
         episode, steps = run_episode(agent, agent.wrap(env), objects, scene, suite_seed,
-                                     weights_id(agent, agent_options), observer=observe)
+                                     weights_id(agent, agent_options), observer=observe,
+                                     options=options_id(agent_name, agent_options))
         assert env.scene is not None
         names = {o.object_id: o.name for o in env.scene.objects}
         target_id, max_motions = env.scene.target_id, env.max_motions

@@ -20,14 +20,15 @@ def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
 
 def test_demo_writes_gif_pictures_and_trace(tmp_path, capsys):
     out = tmp_path / "demo"
-    code, stdout, err = run_cli(["demo", "--agent", "fixed-threshold", "--objects", "4", "--scene", "0",
+    code, stdout, err = run_cli(["demo", "--agent", "fixed-threshold", "--tau2", "0.4", "--objects", "4", "--scene", "0",
                                  "--image-size", "160x120", "--out", str(out)], capsys)
     assert code == 0, err
     record = json.loads((out / "demo.json").read_text())
     episode, steps = record["episode"], record["steps"]
-    assert len(steps) == episode["motions"] >= 1
+    assert len(steps) == episode["motions"] >= 1 and episode["options"] == "tau2=0.4"
     for k, step in enumerate(steps, start=1):
-        assert step["step"] == k and step["tau1"] == pytest.approx(0.5) and isinstance(step["q_target"], float)
+        assert step["step"] == k and step["tau1"] == pytest.approx(0.5) and step["tau2"] == pytest.approx(0.4)
+        assert isinstance(step["q_target"], float)
         assert step["branch"] in ("grasp_target", "remove_occluder", "next_best_view")
         assert step["explanation"][0].startswith(f"step {k}/10: {step['branch']}")
         assert any("Q_target" in line and "tau1" in line for line in step["explanation"])
