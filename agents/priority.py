@@ -17,7 +17,7 @@ from perception.frame import Frame
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector
 from perception.nbv import NBVResult, candidate_views, next_best_view
-from perception.occlusion import GraspSummary, summarise, target_and_occluder_scores
+from perception.occlusion import GraspSummary, target_and_occluder_scores, target_quality
 from perception.tsdf import TargetTSDF
 
 
@@ -124,7 +124,8 @@ class PriorityPerception:
         assert self.tsdf is not None and self.frame is not None, "NBV needs use_nbv=True and a frame"
         frame = self.frame
         candidates = candidate_views(self.tsdf.target_centroid(), frame.camera_position())
-        return next_best_view(self.tsdf, candidates, score_fn=lambda view: summarise(view, view.target_id).q_target,
+        return next_best_view(self.tsdf, candidates,
+                              score_fn=lambda view: target_quality(view, view.target_id, self.detector),
                               current_pose=frame.cam_to_world, intrinsics=frame.intrinsics,
                               target_id=frame.target_id, render_size=self.nbv_render_size)
 

@@ -17,6 +17,7 @@ object extends from its first surface along the approach to whatever lies ahead 
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import cv2
@@ -138,8 +139,12 @@ class GraspDetector:
     score_model: ScoreModel = DEFAULT_SCORE_MODEL
     """Feature weights (refittable)."""
 
-    def detect(self, frame: Frame, gripper: GripperGeometry = PANDA_HAND) -> list[Grasp]:
-        """Collision-free scored grasps on every visible object, best first; [] if there are none."""
+    def detect(self, frame: Frame, gripper: GripperGeometry = PANDA_HAND,
+               only: Collection[int] | None = None) -> list[Grasp]:
+        """Collision-free scored grasps on every visible object (or those in `only`), best first; [] if none.
+
+        An object's grasps do not depend on which others get grasps, so `only` changes nothing but the time.
+        """
         object_stride = scaled_stride(frame, self.object_stride)
         scene_stride = scaled_stride(frame, self.scene_stride)
         objects = object_clouds(frame, object_stride)
@@ -153,7 +158,7 @@ class GraspDetector:
         burden = burden_by_object(resting_on(objects, self.footprint_cell, self.rest_rise))
         grasps: list[Grasp] = []
         for label, pts in objects.items():
-            if len(pts) < self.min_object_points:
+            if len(pts) < self.min_object_points or (only is not None and label not in only):
                 continue
             context = _ObjectContext(label=label, points=pts, scene_points=scene_pts,
                                      scene_labels=scene_labels, visible_support=support.get(label, 0.0),

@@ -85,3 +85,10 @@ def summarise(frame: Frame, target_id: int | None = None,
     """Detect grasps on `frame` and summarise them for the target (default `frame.target_id`)."""
     det = detector or GraspDetector()
     return target_and_occluder_scores(det.detect(frame), frame, target_id, det)
+
+
+def target_quality(frame: Frame, target_id: int | None = None, detector: GraspDetector | None = None) -> float:
+    """`summarise(frame).q_target` without the grasps on other objects or the occluder search (NBV scores views)."""
+    target_id = frame.target_id if target_id is None else target_id
+    grasps = (detector or GraspDetector()).detect(frame, only=(target_id,))
+    return max((g.score for g in grasps), default=0.0)

@@ -14,7 +14,7 @@ import numpy as np
 from perception.frame import Frame
 from perception.grasps import GraspDetector
 from perception.nbv import candidate_views, next_best_view
-from perception.occlusion import summarise, target_and_occluder_scores
+from perception.occlusion import target_and_occluder_scores, target_quality
 from perception.odm import object_depth_map
 from perception.pictures import contact_sheet, draw_grasps, instance_colour, mask_image, write_png
 from perception.tsdf import TargetTSDF
@@ -35,7 +35,7 @@ def write_perception_pictures(frame: Frame, out: Path, detector: GraspDetector |
     tsdf.integrate(frame)
     candidates = candidate_views(tsdf.target_centroid(), frame.camera_position())
     small = frame.intrinsics.scaled(*NBV_VIEW_SIZE)
-    nbv = next_best_view(tsdf, candidates, lambda view: summarise(view, view.target_id, detector).q_target,
+    nbv = next_best_view(tsdf, candidates, lambda view: target_quality(view, view.target_id, detector),
                          frame.cam_to_world, frame.intrinsics, frame.target_id, render_size=NBV_VIEW_SIZE)
     views = [instance_colour(tsdf.render(pose, small, frame.target_id).instance, frame.target_id)
              for pose in candidates]

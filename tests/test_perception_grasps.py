@@ -11,7 +11,7 @@ import pytest
 from perception.frame import REALSENSE_D435, Frame, look_at
 from perception.grasp_types import PANDA_HAND, Grasp
 from perception.grasps import FEATURES, ScoreModel, detect_grasps, object_clouds, resting_on
-from perception.occlusion import occluders, summarise, target_and_occluder_scores
+from perception.occlusion import occluders, summarise, target_and_occluder_scores, target_quality
 from perception.raycast import MeshInstance, box_mesh, render
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]  # (centre, size), axis-aligned
@@ -174,3 +174,11 @@ def test_score_model_is_refittable() -> None:
     assert 0.0 <= scores[1] < 0.05 < 0.9 < scores[0] <= 1.0
     with pytest.raises(ValueError):
         ScoreModel(weights=(1.0, 2.0))
+
+
+@pytest.mark.parametrize("target_id", [2, 3, 4])
+def test_target_quality_is_q_target_without_the_rest(target_id: int) -> None:
+    meshes = [_box(1, (0.05, 0.05, 0.05), 0.0, 0.0), _box(2, (0.04, 0.12, 0.10), 0.06, 0.0),
+              _cylinder(3, 0.03, 0.08, -0.05, 0.06), _box(4, (0.03, 0.03, 0.03), 0.0, 0.0, 0.05)]
+    frame = _view(meshes, target_id=target_id)
+    assert target_quality(frame) == summarise(frame).q_target > 0.0
