@@ -1,0 +1,67 @@
+"""Paired comparison of two agents' efficiency (success % / mean motions) on the same recorded scenes.
+
+Usage: python scripts/compare_agents.py A.csv:AGENT_A B.csv:AGENT_B [--resamples 2000] [--seed 0]
+Each side is an episodes.csv and an agent name in it (the files may be the same). Per object count,
+over the scenes both recorded: each agent's efficiency, a 95 % paired-bootstrap interval of the
+difference A - B (scenes resampled together, so scene difficulty cancels) and the share of scenes
+on which both episodes went the same (success and motions): with many identical episodes, a
+difference rests on the few that differ.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from reports.records import RecordsError, load_episodes
+
+
+def efficiency(success: np.ndarray, motions: np.ndarray) -> np.ndarray:
+    """Success % over mean motions, along the last axis."""
+    return 100.0 * success.mean(axis=-1) / motions.mean(axis=-1)
+
+
+def side(spec: str) -> pd.DataFrame:
+    """The episodes of `path:agent`, indexed by (objects, scene)."""
+    path, _, agent = spec.rpartition(":")
+    if not path or not agent:
+        raise SystemExit(f"error: expected FILE:AGENT, got {spec!r}")
+    try:
+        episodes = load_episodes(Path(path))
+    except (OSError, RecordsError) as error:
+        raise SystemExit(f"error: {error}") from None
+    chosen = episodes[episodes.agent == agent]
+    if chosen.empty:
+        raise SystemExit(f"error: no episodes of {agent!r} in {path} (agents: {', '.join(sorted(episodes.agent.unique()))})")
+    return chosen.set_index(["objects", "scene"]).sort_index()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("a", help="FILE:AGENT")
+    parser.add_argument("b", help="FILE:AGENT")
+    parser.add_argument("--resamples", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    a, b = side(args.a), side(args.b)
+    rng = np.random.default_rng(args.seed)
+    print(f"{'objects':>7} {'scenes':>6} {'eff A':>7} {'eff B':>7} {'A - B':>7} {'95% interval':>16} {'same':>5}")
+    for objects in sorted(set(a.index.get_level_values(0)) & set(b.index.get_level_values(0))):
+        x, y = a.loc[objects], b.loc[objects]
+        scenes = x.index.intersection(y.index)
+        xs, xm = x.loc[scenes, "success"].to_numpy(float), x.loc[scenes, "motions"].to_numpy(float)
+        ys, ym = y.loc[scenes, "success"].to_numpy(float), y.loc[scenes, "motions"].to_numpy(float)
+        draws = rng.integers(0, len(scenes), (args.resamples, len(scenes)))
+        diffs = efficiency(xs[draws], xm[draws]) - efficiency(ys[draws], ym[draws])
+        lo, hi = np.percentile(diffs, [2.5, 97.5])
+        same = np.mean((xs == ys) & (xm == ym))
+        ea, eb = efficiency(xs, xm), efficiency(ys, ym)
+        print(f"{objects:>7} {len(scenes):>6} {ea:>7.2f} {eb:>7.2f} {ea - eb:>7.2f} {f'[{lo:.2f}, {hi:.2f}]':>16} {same:>5.0%}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
