@@ -108,8 +108,10 @@ class PriorityPerception:
         if self.tsdf is not None:
             self.tsdf.integrate(frame.subsampled(self.tsdf_stride))
         self.frame = frame
-        grasps = [g for g in self.detector.detect(frame) if not self._like_a_failed_grasp(g)]
-        self.summary = target_and_occluder_scores(grasps, frame, frame.target_id, self.detector)
+        grasps, blockers = self.detector.detect_with_blockers(frame)
+        grasps = [g for g in grasps if not self._like_a_failed_grasp(g)]
+        self.summary = target_and_occluder_scores(grasps, frame, frame.target_id, self.detector,
+                                                  blockers.get(frame.target_id, set()))
         return self.summary
 
     def _like_a_failed_grasp(self, grasp: Grasp, distance: float = 0.01, degrees: float = 20.0) -> bool:

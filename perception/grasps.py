@@ -145,11 +145,20 @@ class GraspDetector:
 
         An object's grasps do not depend on which others get grasps, so `only` changes nothing but the time.
         """
+        return self.detect_with_blockers(frame, gripper, only)[0]
+
+    def detect_with_blockers(self, frame: Frame, gripper: GripperGeometry = PANDA_HAND,
+                             only: Collection[int] | None = None) -> tuple[list[Grasp], dict[int, set[int]]]:
+        """`detect`, plus per object the ids of the other objects that rejected some of its candidates.
+
+        An object blocks another's candidate when the fingers or the swept palm would meet it, or when
+        it stops the fingertips before the pads reach the object: removing it may free that grasp.
+        """
         object_stride = scaled_stride(frame, self.object_stride)
         scene_stride = scaled_stride(frame, self.scene_stride)
         objects = object_clouds(frame, object_stride)
         if not objects:
-            return []
+            return [], {}
         scene_pts, scene_labels = back_project(frame, scene_stride)
         # The table is checked analytically (min_hand_z), so its points need not be tested.
         keep = (scene_labels != BACKGROUND_ID) | (scene_pts[:, 2] > self.table_z)
@@ -157,29 +166,31 @@ class GraspDetector:
         support = visible_support(frame, object_stride, self.occlusion_depth_tol)
         burden = burden_by_object(resting_on(objects, self.footprint_cell, self.rest_rise))
         grasps: list[Grasp] = []
+        blockers: dict[int, set[int]] = {}
         for label, pts in objects.items():
             if len(pts) < self.min_object_points or (only is not None and label not in only):
                 continue
             context = _ObjectContext(label=label, points=pts, scene_points=scene_pts,
                                      scene_labels=scene_labels, visible_support=support.get(label, 0.0),
                                      burden=burden.get(label, 0.0))
-            grasps.extend(self._object_grasps(context, gripper))
+            found, blockers[label] = self._object_grasps(context, gripper)
+            grasps.extend(found)
         grasps.sort(key=lambda g: g.score, reverse=True)
-        return grasps
+        return grasps, blockers
 
-    def _object_grasps(self, obj: _ObjectContext, gripper: GripperGeometry) -> list[Grasp]:
-        """Sample, fit, reject and score the candidates on one object."""
+    def _object_grasps(self, obj: _ObjectContext, gripper: GripperGeometry) -> tuple[list[Grasp], set[int]]:
+        """Sample, fit, reject and score the candidates on one object; also the objects that rejected some."""
         centre = obj.points.mean(axis=0)
         rot, frac = self._candidate_rotations(obj.points[:, :2] - centre[:2])
         fit = _fit_to_object(obj.points - centre, rot, frac, gripper, self.width_margin, self.contact_band)
         if fit is None:
-            return []
+            return [], set()
         fit = fit.take(self._shortlist(fit, rot, gripper))
         rot = rot[fit.index]
         radius = float(np.linalg.norm(obj.points[:, :2] - centre[:2], axis=1).max())
-        hand = self._place_and_check(obj, centre, radius, rot, fit, gripper)
+        hand, blockers = self._place_and_check(obj, centre, radius, rot, fit, gripper)
         if hand is None:
-            return []
+            return [], blockers
         features = self._features(obj, fit, hand, gripper)
         scores = self.score_model(features)
         grasps = []
@@ -193,7 +204,7 @@ class GraspDetector:
                        "object_extent": float(fit.extent[c]), "tilt_deg": tilt_degrees(rot[c])}
             grasps.append(Grasp(pose=pose, width=float(fit.width[c]), score=float(scores[k]),
                                 object_id=obj.label, details=details))
-        return grasps
+        return grasps, blockers
 
     def _candidate_rotations(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(C, 3, 3) grasp orientations (columns x, y, z) and (C,) lateral offset fractions."""
@@ -213,8 +224,9 @@ class GraspDetector:
         return np.stack([x, y, z], axis=2), np.tile(fractions, self.closing_angles)
 
     def _place_and_check(self, obj: _ObjectContext, centre: np.ndarray, radius: float, rot: np.ndarray,
-                         fit: _Fit, gripper: GripperGeometry) -> _Placement | None:
-        """TCP depth per fitted candidate, then the collision and table tests; None if all fail."""
+                         fit: _Fit, gripper: GripperGeometry) -> tuple[_Placement | None, set[int]]:
+        """TCP depth per fitted candidate, then the collision and table tests (None if all fail), and
+        the ids of the other objects that made a candidate fail."""
         t, fd, fl = gripper.finger_thickness, gripper.finger_depth, gripper.finger_length
         d_xy = np.linalg.norm(obj.scene_points[:, :2] - centre[:2], axis=1)
         near = d_xy <= radius + self.crop_margin
@@ -248,11 +260,18 @@ class GraspDetector:
         in_fingers = _column_hits(in_x, ys - fit.y_off[:, None], zs - finger_zc[:, None],
                                   near_pts[:, 2] + centre[2], rot, fd / 2 + m, fl / 2 + m)
         index = np.flatnonzero(reaches & ~in_fingers.any(axis=1))
+        # What stopped the tips short of the object, or is in a finger's way.
+        stopper = np.where(ahead, zs, np.inf).argmin(axis=1)
+        short = ~reaches & (z_obstacle < z_table)
+        blocking = set(near_labels[stopper[short]].tolist()) | set(near_labels[in_fingers.any(axis=0)].tolist())
         if index.size:
-            index = index[~self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
-                                           fit.y_off[index], z_tcp[index], gripper)]
+            palm_hit, palm_labels = self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
+                                                    fit.y_off[index], z_tcp[index], gripper)
+            index = index[~palm_hit]
+            blocking |= palm_labels
+        blockers = blocking - {obj.label, BACKGROUND_ID}
         if index.size == 0:
-            return None
+            return None, blockers
 
         # Clearance: distance from the fingers to the nearest point of another object.
         other = (near_labels != obj.label) & (near_labels != BACKGROUND_ID)
@@ -264,7 +283,7 @@ class GraspDetector:
         else:
             gap = np.full(index.size, np.inf)
         return _Placement(index=index, z_tcp=z_tcp[index], z_support=z_support[index],
-                          finger_gap=gap, down=down[index])
+                          finger_gap=gap, down=down[index]), blockers
 
     def _pad_contact(self, gripper: GripperGeometry, z_first: np.ndarray, z_support: np.ndarray,
                      z_tcp: np.ndarray) -> np.ndarray:
@@ -284,8 +303,8 @@ class GraspDetector:
 
     def _palm_hits(self, obj: _ObjectContext, centre: np.ndarray, radius: float, rot: np.ndarray,
                    x_mid: np.ndarray, y_off: np.ndarray, z_tcp: np.ndarray,
-                   gripper: GripperGeometry) -> np.ndarray:
-        """(C,) whether the palm, swept back by approach_distance, contains a scene point."""
+                   gripper: GripperGeometry) -> tuple[np.ndarray, set[int]]:
+        """(C,) whether the palm, swept back by approach_distance, contains a scene point; the points' labels."""
         palm_c, palm_h = gripper.palm_box()
         palm_c = palm_c - np.array([0.0, 0.0, self.approach_distance / 2])
         palm_h = palm_h + np.array([0.0, 0.0, self.approach_distance / 2])
@@ -298,12 +317,12 @@ class GraspDetector:
         low = world_z.min() - self.collision_margin
         candidates = (d_xy <= radius + self.palm_crop_margin) & (obj.scene_points[:, 2] >= low)
         if not candidates.any():
-            return np.zeros(len(rot), dtype=bool)
+            return np.zeros(len(rot), dtype=bool), set()
         axes = _to_axes(obj.scene_points[candidates] - centre, rot)
         inside = np.ones(axes[0].shape, dtype=bool)
         for j in range(3):
             inside &= np.abs(axes[j] - offsets[:, j, None] - palm_c[j]) <= palm_h[j] + self.collision_margin
-        return inside.any(axis=1)
+        return inside.any(axis=1), set(obj.scene_labels[candidates][inside.any(axis=0)].tolist())
 
     def _shortlist(self, fit: _Fit, rot: np.ndarray, gripper: GripperGeometry) -> np.ndarray:
         """Indices of the `max_candidates_per_object` fits with the best contact geometry."""

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 import cv2
@@ -17,13 +18,16 @@ from perception.grasps import GraspDetector, object_clouds, resting_on, scaled_s
 
 
 def occluders(frame: Frame, target_id: int | None = None, dilation_px: int = 5,
-              depth_tol: float = 0.01, detector: GraspDetector | None = None) -> list[int]:
-    """Ids of the objects that hide or pin the target (default `frame.target_id`), ascending.
+              depth_tol: float = 0.01, detector: GraspDetector | None = None,
+              blockers: Collection[int] | None = None) -> list[int]:
+    """Ids of the objects that hide, pin or crowd the target (default `frame.target_id`), ascending.
 
     An object occludes the target if it is in front of it, i.e. most of its pixels within
     `dilation_px` of the target's visible pixels are `depth_tol` nearer to the camera than the target
-    there, or if it rests on the target (`perception.grasps.resting_on`). If the target is not
-    visible at all, nothing can be ruled out: every visible object is a potential occluder.
+    there, if it rests on the target (`perception.grasps.resting_on`), or if it blocks some of the
+    target's grasp candidates (`blockers`, from `GraspDetector.detect_with_blockers`; computed if not
+    given): a target in plain view wedged between neighbours is as stuck as a hidden one. If the
+    target is not visible at all, nothing can be ruled out: every visible object is a potential occluder.
     """
     target_id = frame.target_id if target_id is None else target_id
     visible = [i for i in frame.visible_ids() if i != target_id]
@@ -44,6 +48,9 @@ def occluders(frame: Frame, target_id: int | None = None, dilation_px: int = 5,
     det = detector or GraspDetector()
     clouds = object_clouds(frame, scaled_stride(frame, det.object_stride))
     found |= set(resting_on(clouds, det.footprint_cell, det.rest_rise).get(target_id, {}))
+    if blockers is None:
+        blockers = det.detect_with_blockers(frame, only=(target_id,))[1].get(target_id, set())
+    found |= set(blockers) & set(visible)
     return sorted(found)
 
 
@@ -66,10 +73,11 @@ class GraspSummary:
 
 
 def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int | None = None,
-                               detector: GraspDetector | None = None) -> GraspSummary:
-    """Q_target and Q_occlude from already detected `grasps` (any order)."""
+                               detector: GraspDetector | None = None,
+                               blockers: Collection[int] | None = None) -> GraspSummary:
+    """Q_target and Q_occlude from already detected `grasps` (any order); `blockers` as in `occluders`."""
     target_id = frame.target_id if target_id is None else target_id
-    occluder_ids = occluders(frame, target_id, detector=detector)
+    occluder_ids = occluders(frame, target_id, detector=detector, blockers=blockers)
     best_target = max((g for g in grasps if g.object_id == target_id), key=lambda g: g.score, default=None)
     on_occluders = set(occluder_ids)
     best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=lambda g: g.score,
@@ -84,7 +92,9 @@ def summarise(frame: Frame, target_id: int | None = None,
               detector: GraspDetector | None = None) -> GraspSummary:
     """Detect grasps on `frame` and summarise them for the target (default `frame.target_id`)."""
     det = detector or GraspDetector()
-    return target_and_occluder_scores(det.detect(frame), frame, target_id, det)
+    target_id = frame.target_id if target_id is None else target_id
+    grasps, blockers = det.detect_with_blockers(frame)
+    return target_and_occluder_scores(grasps, frame, target_id, det, blockers.get(target_id, set()))
 
 
 def target_quality(frame: Frame, target_id: int | None = None, detector: GraspDetector | None = None) -> float:

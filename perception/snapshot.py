@@ -25,8 +25,9 @@ NBV_VIEW_SIZE = (160, 120)
 def write_perception_pictures(frame: Frame, out: Path, detector: GraspDetector | None = None) -> dict:
     """Write odm.png, target_mask.png, grasps.png and nbv.png into `out`; return the numbers behind them."""
     detector = detector or GraspDetector()
-    grasps = detector.detect(frame)
-    summary = target_and_occluder_scores(grasps, frame, detector=detector)
+    grasps, blockers = detector.detect_with_blockers(frame)
+    summary = target_and_occluder_scores(grasps, frame, detector=detector,
+                                         blockers=blockers.get(frame.target_id, set()))
     write_png(out / "odm.png", object_depth_map(frame))
     write_png(out / "target_mask.png", mask_image(frame.target_mask()))
     write_png(out / "grasps.png", draw_grasps(frame, grasps, summary.occluder_ids))

@@ -142,6 +142,21 @@ def test_partly_visible_target_behind_a_tall_box() -> None:
     assert 2 in found and 3 not in found
 
 
+def test_neighbours_that_block_every_grasp_of_a_visible_target_are_its_occluders() -> None:
+    # A small box in plain view, walled in 8 mm away on all sides: no finger fits, nothing hides it.
+    gap, target = 0.008, _box(1, (0.04, 0.04, 0.04), 0.0, 0.0)
+    walls = [_box(2, (0.04, 0.04, 0.08), 0.04 + gap, 0.0), _box(3, (0.04, 0.04, 0.08), -0.04 - gap, 0.0),
+             _box(4, (0.12 + 2 * gap, 0.04, 0.08), 0.0, 0.04 + gap),
+             _box(5, (0.12 + 2 * gap, 0.04, 0.08), 0.0, -0.04 - gap)]
+    far = _box(6, (0.04, 0.04, 0.04), 0.2, 0.2)
+    above = np.array([0.02, 0.0, 0.6])
+    walled = summarise(_view([target, *walls, far], eye=above))
+    assert walled.q_target == 0.0 and walled.occluder_ids == [2, 3, 4, 5]
+    assert walled.q_occlude > 0.6 and walled.best_occluder is not None
+    free = summarise(_view([target, far], eye=above))
+    assert free.q_target > 0.6 and free.occluder_ids == []
+
+
 def test_object_resting_on_the_target_lowers_its_score() -> None:
     alone = [_box(1, (0.06, 0.06, 0.04), 0.0, 0.0)]
     loaded = alone + [_box(2, (0.03, 0.03, 0.03), 0.0, 0.0, z0=0.04)]
