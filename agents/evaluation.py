@@ -32,6 +32,7 @@ import pandas as pd
 
 from agents.processes import SINGLE_THREADED, environment
 from agents.registry import agent_class, check_name, make_agent
+from reports.metrics import metrics
 from reports.records import EPISODE_COLUMNS, STEP_COLUMNS, append_rows, drop_unrecorded_steps, load_episodes, recorded_keys
 
 EPISODES_FILE = "episodes.csv"
@@ -318,11 +319,7 @@ def _sweep(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: 
 
 def summary(episodes: pd.DataFrame, agent_name: str, objects: Sequence[int], scenes: int,
             suite_seed: int) -> pd.DataFrame:
-    """Per object count: episodes, success rate (%), mean motions, efficiency = success % / mean motions."""
+    """Per object count: `reports.metrics.metrics` (success rate %, mean motions, both efficiencies)."""
     mine = episodes[(episodes.agent == agent_name) & (episodes.suite_seed == suite_seed)
                     & episodes.objects.isin(list(objects)) & (episodes.scene < scenes)]
-    table = mine.groupby("objects").agg(episodes=("success", "size"), success_rate=("success", "mean"),
-                                        mean_motions=("motions", "mean"))
-    table["success_rate"] *= 100.0
-    table["efficiency"] = table.success_rate / table.mean_motions
-    return table.reset_index()
+    return metrics(mine, by=("objects",))

@@ -5,7 +5,8 @@ Each side is an episodes.csv and an agent name in it (the files may be the same)
 over the scenes both recorded: each agent's efficiency, a 95 % paired-bootstrap interval of the
 difference A - B (scenes resampled together, so scene difficulty cancels) and the share of scenes
 on which both episodes went the same (success and motions): with many identical episodes, a
-difference rests on the few that differ.
+difference rests on the few that differ. `--at-limit` compares `efficiency_at_limit` instead
+(see `reports.metrics`).
 """
 
 from __future__ import annotations
@@ -17,12 +18,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from reports.metrics import efficiency, motions_at_limit
 from reports.records import RecordsError, load_episodes
-
-
-def efficiency(success: np.ndarray, motions: np.ndarray) -> np.ndarray:
-    """Success % over mean motions, along the last axis."""
-    return 100.0 * success.mean(axis=-1) / motions.mean(axis=-1)
 
 
 def side(spec: str) -> pd.DataFrame:
@@ -46,6 +43,8 @@ def main() -> None:
     parser.add_argument("b", help="FILE:AGENT")
     parser.add_argument("--resamples", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--at-limit", action="store_true",
+                        help="count every failure at the motion limit (reports.metrics.efficiency_at_limit)")
     args = parser.parse_args()
     a, b = side(args.a), side(args.b)
     rng = np.random.default_rng(args.seed)
@@ -55,10 +54,12 @@ def main() -> None:
         scenes = x.index.intersection(y.index)
         xs, xm = x.loc[scenes, "success"].to_numpy(float), x.loc[scenes, "motions"].to_numpy(float)
         ys, ym = y.loc[scenes, "success"].to_numpy(float), y.loc[scenes, "motions"].to_numpy(float)
+        same = np.mean((xs == ys) & (xm == ym))
+        if args.at_limit:
+            xm, ym = motions_at_limit(xs, xm).astype(float), motions_at_limit(ys, ym).astype(float)
         draws = rng.integers(0, len(scenes), (args.resamples, len(scenes)))
         diffs = efficiency(xs[draws], xm[draws]) - efficiency(ys[draws], ym[draws])
         lo, hi = np.percentile(diffs, [2.5, 97.5])
-        same = np.mean((xs == ys) & (xm == ym))
         ea, eb = efficiency(xs, xm), efficiency(ys, ym)
         print(f"{objects:>7} {len(scenes):>6} {ea:>7.2f} {eb:>7.2f} {ea - eb:>7.2f} {f'[{lo:.2f}, {hi:.2f}]':>16} {same:>5.0%}")
 

@@ -96,10 +96,10 @@ def eval_command(
                          out=out, progress=progress, image_size=size)
     except (RecordsError, EvaluationError) as error:
         raise typer.BadParameter(str(error)) from None
-    view = Table("objects", "episodes", "success %", "mean motions", "efficiency",
-                 title=f"{agent}, suite seed {suite_seed}")
+    view = Table("objects", "episodes", "success %", "mean motions", "efficiency", "eff., failures at limit",
+                 title=f"{agent}, suite seed {suite_seed}", caption="efficiency = success % / mean motions")
     for row in table.itertuples(index=False):
         view.add_row(str(row.objects), str(row.episodes), f"{row.success_rate:.1f}", f"{row.mean_motions:.2f}",
-                     f"{row.efficiency:.2f}")
+                     f"{row.efficiency:.2f}", f"{row.efficiency_at_limit:.2f}")
     Console().print(view)
     typer.echo(f"records in {out}")
