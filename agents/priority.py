@@ -7,6 +7,7 @@ act on (no target grasp, no occluder grasp, no reachable view) is infeasible (th
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -74,8 +75,13 @@ class PriorityPerception:
 
     A grasp that failed without moving anything would be chosen again from the same unchanged scene,
     every step to the motion limit; such grasps are remembered (`note_failed_grasp`) and candidates
-    like them are left out until something in the scene moves (`forget_failed_grasps`).
+    like them are left out until something in the scene moves (`forget_failed_grasps`). An object
+    whose grasps failed `max_failures_per_object` times gets no candidates at all until then: its
+    other candidates rest on the same misjudged geometry (e.g. a tilted bottle whose hidden flank is
+    wider than its visible top), and were tried one after another to the motion limit.
     """
+
+    max_failures_per_object: int = 2
 
     def __init__(self, use_nbv: bool = True, nbv_render_size: tuple[int, int] = (160, 120),
                  tsdf_stride: int = 2) -> None:
@@ -109,10 +115,16 @@ class PriorityPerception:
             self.tsdf.integrate(frame.subsampled(self.tsdf_stride))
         self.frame = frame
         grasps, blockers = self.detector.detect_with_blockers(frame)
-        grasps = [g for g in grasps if not self._like_a_failed_grasp(g)]
+        given_up = self.given_up_objects()
+        grasps = [g for g in grasps if g.object_id not in given_up and not self._like_a_failed_grasp(g)]
         self.summary = target_and_occluder_scores(grasps, frame, frame.target_id, self.detector,
                                                   blockers.get(frame.target_id, set()))
         return self.summary
+
+    def given_up_objects(self) -> set[int]:
+        """Objects with `max_failures_per_object` failed grasps in the scene as it still stands."""
+        failures = Counter(object_id for object_id, _ in self.failed_grasps)
+        return {object_id for object_id, n in failures.items() if n >= self.max_failures_per_object}
 
     def _like_a_failed_grasp(self, grasp: Grasp, distance: float = 0.01, degrees: float = 20.0) -> bool:
         """Whether `grasp` is on an object whose grasp failed, within `distance` and `degrees` of it."""

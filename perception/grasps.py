@@ -122,6 +122,10 @@ class GraspDetector:
     min_pad_contact: float = 0.005
     """Candidates whose pads reach less far than this onto the object (they would close above it,
     e.g. when a neighbour keeps the fingertips up) are rejected."""
+    max_wedge_gap: float = 0.01
+    """Candidates whose object, down to the depth the fingertips reach, falls this far short of the
+    fitted contact on either side are rejected: that finger would close on air and slide the other
+    along a slanted face (a tilted bottle's top seen from above, its wide flank below the fingers)."""
     contact_band: float = 0.003
     """Points within this of the object's extreme along the closing axis are contact points."""
     width_slack_scale: float = 0.03
@@ -251,7 +255,9 @@ class GraspDetector:
         depth = np.minimum((z_support - fit.z_first) / 2, self.grasp_depth)
         z_tcp = np.minimum(fit.z_first + depth, z_obstacle - self.tip_margin - gripper.tcp_from_tip)
         z_tcp = np.minimum(z_tcp, self._table_limit(centre, rot, fit, gripper))
-        reaches = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
+        pads_reach = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
+        wedge = self._closes_on_a_wedge(obj.points - centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
+        reaches = pads_reach & ~wedge
 
         # Fingers at the final pose must meet no point, nor the solid assumed below it down to the
         # table (the hidden body of a box whose top is seen); the palm, swept back, no point.
@@ -262,7 +268,7 @@ class GraspDetector:
         index = np.flatnonzero(reaches & ~in_fingers.any(axis=1))
         # What stopped the tips short of the object, or is in a finger's way.
         stopper = np.where(ahead, zs, np.inf).argmin(axis=1)
-        short = ~reaches & (z_obstacle < z_table)
+        short = ~pads_reach & (z_obstacle < z_table)
         blocking = set(near_labels[stopper[short]].tolist()) | set(near_labels[in_fingers.any(axis=0)].tolist())
         if index.size:
             palm_hit, palm_labels = self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
@@ -284,6 +290,21 @@ class GraspDetector:
             gap = np.full(index.size, np.inf)
         return _Placement(index=index, z_tcp=z_tcp[index], z_support=z_support[index],
                           finger_gap=gap, down=down[index]), blockers
+
+    def _closes_on_a_wedge(self, points: np.ndarray, rot: np.ndarray, fit: _Fit, z_tip: np.ndarray,
+                           gripper: GripperGeometry) -> np.ndarray:
+        """(C,) whether the object's points the pads can reach stop `max_wedge_gap` short of either contact.
+
+        The pads reach what lies no deeper than the fingertips (`z_tip`), since under the single-view
+        assumption a seen point is solid below; the fit took its extent from points at any depth.
+        """
+        x, y, z = _to_axes(points, rot)
+        reach = (np.abs(y - fit.y_off[:, None]) <= gripper.finger_depth / 2) & (z <= z_tip[:, None])
+        x_hi = np.where(reach, x, -np.inf).max(axis=1)
+        x_lo = np.where(reach, x, np.inf).min(axis=1)
+        half = fit.extent / 2
+        return ((fit.x_mid + half - x_hi > self.max_wedge_gap)
+                | (x_lo - (fit.x_mid - half) > self.max_wedge_gap))
 
     def _pad_contact(self, gripper: GripperGeometry, z_first: np.ndarray, z_support: np.ndarray,
                      z_tcp: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ import pytest
 
 from perception.frame import REALSENSE_D435, Frame, look_at
 from perception.grasp_types import PANDA_HAND, Grasp
-from perception.grasps import FEATURES, ScoreModel, detect_grasps, object_clouds, resting_on
+from perception.grasps import FEATURES, GraspDetector, ScoreModel, detect_grasps, object_clouds, resting_on
 from perception.occlusion import occluders, summarise, target_and_occluder_scores, target_quality
 from perception.raycast import MeshInstance, box_mesh, render
 
@@ -155,6 +155,26 @@ def test_neighbours_that_block_every_grasp_of_a_visible_target_are_its_occluders
     assert walled.q_occlude > 0.6 and walled.best_occluder is not None
     free = summarise(_view([target, far], eye=above))
     assert free.q_target > 0.6 and free.occluder_ids == []
+
+
+def _leaning_box(degrees: float) -> MeshInstance:
+    """A 6.5 x 19 x 9.8 cm box rolled `degrees` about its long (y) axis, its lowest edge on the table."""
+    a, half = np.radians(degrees), np.array([0.0325, 0.095, 0.049])
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]]
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    pose[2, 3] = -(corners @ pose[:3, :3].T)[:, 2].min()
+    return MeshInstance(*box_mesh(tuple(half), pose), label=1, color=(0.8, 0.8, 1.0))
+
+
+def test_a_grasp_that_would_close_one_finger_on_air_is_rejected() -> None:
+    # Seen from its low side, the leaning box shows one slanted face: across it, the fitted opening
+    # spans the whole face, but at the fingertips' depth only its upper edge is there.
+    side = np.array([0.3, 0.0, 0.35])
+    frame = _view([_leaning_box(50.0)], eye=side)
+    assert detect_grasps(frame, detector=GraspDetector(max_wedge_gap=1.0))  # what the check removes
+    assert detect_grasps(frame) == []
+    assert detect_grasps(_view([_leaning_box(0.0)], eye=side))  # lying flat it is graspable
 
 
 def test_object_resting_on_the_target_lowers_its_score() -> None:

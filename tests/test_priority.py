@@ -133,3 +133,10 @@ def test_a_failed_grasp_is_not_chosen_again_until_the_scene_changes():
     perception.forget_failed_grasps()
     again = perception.reset(frame).best_target
     assert again is not None and np.allclose(again.pose, first.pose)
+    # Two failures on the same object: it gets no candidates until the scene changes.
+    perception.note_failed_grasp(1, first.pose)
+    perception.note_failed_grasp(1, second.pose)
+    assert perception.given_up_objects() == {1}
+    assert perception.reset(frame).best_target is None
+    perception.forget_failed_grasps()
+    assert perception.reset(frame).best_target is not None
