@@ -39,8 +39,11 @@ class Snapshot:
     overview: np.ndarray
 
 
-def explain(step: Row, names: dict[int, str]) -> list[str]:
-    """One step's decision in words (at most TEXT_LINES - 1 lines; the caller adds the step header)."""
+def explain(step: Row, names: dict[int, str], why: str = "") -> list[str]:
+    """One step's decision in words (at most TEXT_LINES - 1 lines; the caller adds the step header).
+
+    `why` says why the object acted on was an occluder (`Decision.acted_on_reason`).
+    """
     lines = []
     q_target, q_occlude, tau1, tau2 = step["q_target"], step["q_occlude"], step["tau1"], step["tau2"]
     if q_target is not None and tau1 is not None:
@@ -58,7 +61,7 @@ def explain(step: Row, names: dict[int, str]) -> list[str]:
         lines.append(f"Q_target {q_target:.2f}, Q_occlude {q_occlude:.2f} (no thresholds: the agent picks the skill)")
     acted_on = step["acted_on"]
     if acted_on is not None:
-        lines.append(f"acted on: object {acted_on} ({names.get(acted_on, '?')})")
+        lines.append(f"acted on: object {acted_on} ({names.get(acted_on, '?')})" + (f", which {why}" if why else ""))
     elif step["action"] == "move_camera":
         lines.append("acted on: the camera")
     outcome = f"outcome: {step['action']} -> {step['reason']} (reward {step['reward']:+.0f})"
@@ -108,10 +111,13 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
     env = MechanicalSearchEnv(num_objects=objects, suite_seed=suite_seed, image_size=image_size,
                               render_mode="rgb_array")
     snapshots: list[Snapshot] = []
+    reasons: list[str] = []  # per motion, why the object acted on was an occluder
 
-    def observe(_: dict[str, Any]) -> None:
+    def observe(info: dict[str, Any]) -> None:
         frame = env.frame()
         snapshots.append(Snapshot(frame.rgb.copy(), frame.instance.copy(), frame.target_id, env.render()))
+        if "decision" in info:
+            reasons.append(info["decision"].get("acted_on_reason", ""))
 
     try:
         episode, steps = run_episode(agent, agent.wrap(env), objects, scene, suite_seed,
@@ -131,8 +137,10 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
     explained = []
     for k, step in enumerate(steps, start=1):
         header = f"step {k}/{max_motions}: {step['branch'] or step['action']}"
-        lines = explain(step, names)
-        explained.append(step | {"acted_on_name": names.get(step["acted_on"]), "explanation": [header, *lines]})
+        why = reasons[k - 1] if k <= len(reasons) else ""
+        lines = explain(step, names, why)
+        explained.append(step | {"acted_on_name": names.get(step["acted_on"]), "acted_on_reason": why,
+                                 "explanation": [header, *lines]})
         frames.append(compose(snapshots[k - 1], snapshots[k], "decided on: yellow target, cyan acted on",
                               "overview after the motion", [header, *lines], step["acted_on"]))
     verdict = (f"SUCCESS: {target} lifted after {episode['motions']} motions" if episode["success"]

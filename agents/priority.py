@@ -56,6 +56,8 @@ class Decision:
     occluders: list[int] = field(default_factory=list)
     acted_on: int | None = None
     """Object id grasped or removed, if any."""
+    acted_on_reason: str = ""
+    """Why a removed object counts as an occluder (`perception.occlusion.occluder_reasons`)."""
     nbv_score: float | None = None
     infeasible: str = ""
     """Why the branch had nothing to act on ('' if it had)."""
@@ -63,8 +65,8 @@ class Decision:
     def as_dict(self) -> dict:
         return {"branch": self.branch.value, "q_target": self.q_target, "q_occlude": self.q_occlude,
                 "tau1": self.tau1, "tau2": self.tau2, "target_visible_px": self.target_visible_px,
-                "occluders": list(self.occluders), "acted_on": self.acted_on, "nbv_score": self.nbv_score,
-                "infeasible": self.infeasible}
+                "occluders": list(self.occluders), "acted_on": self.acted_on,
+                "acted_on_reason": self.acted_on_reason, "nbv_score": self.nbv_score, "infeasible": self.infeasible}
 
 
 class PriorityPerception:
@@ -161,6 +163,7 @@ def plan(branch: Branch, perception: PriorityPerception, decision: Decision) -> 
             decision.infeasible = "no_occluder_grasp"
             return InfeasibleCommand("remove", decision.infeasible)
         decision.acted_on = grasp.object_id
+        decision.acted_on_reason = summary.occluder_reasons.get(grasp.object_id, "")
         return RemoveCommand(grasp.object_id, grasp.pose, grasp.width)
     if not perception.use_nbv:
         decision.infeasible = "nbv_disabled"

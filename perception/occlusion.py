@@ -16,24 +16,39 @@ from perception.frame import BACKGROUND_ID, Frame
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector, object_clouds, resting_on, scaled_stride
 
+HIDES, RESTS_ON, CROWDS, TARGET_UNSEEN = ("hides the target", "rests on the target",
+                                         "crowds the target's grasps", "may hide the unseen target")
+"""Why an object is an occluder (`occluder_reasons`), in words for decision traces."""
+
 
 def occluders(frame: Frame, target_id: int | None = None, dilation_px: int = 5,
               depth_tol: float = 0.01, detector: GraspDetector | None = None,
               blockers: Collection[int] | None = None) -> list[int]:
     """Ids of the objects that hide, pin or crowd the target (default `frame.target_id`), ascending.
 
-    An object occludes the target if it is in front of it, i.e. most of its pixels within
+    See `occluder_reasons`, whose keys these are.
+    """
+    return sorted(occluder_reasons(frame, target_id, dilation_px, depth_tol, detector, blockers))
+
+
+def occluder_reasons(frame: Frame, target_id: int | None = None, dilation_px: int = 5,
+                     depth_tol: float = 0.01, detector: GraspDetector | None = None,
+                     blockers: Collection[int] | None = None) -> dict[int, str]:
+    """Each occluder of the target (default `frame.target_id`) and why, e.g. "hides the target".
+
+    An object occludes the target if it is in front of it (HIDES), i.e. most of its pixels within
     `dilation_px` of the target's visible pixels are `depth_tol` nearer to the camera than the target
-    there, if it rests on the target (`perception.grasps.resting_on`), or if it blocks some of the
-    target's grasp candidates (`blockers`, from `GraspDetector.detect_with_blockers`; computed if not
-    given): a target in plain view wedged between neighbours is as stuck as a hidden one. If the
-    target is not visible at all, nothing can be ruled out: every visible object is a potential occluder.
+    there; if it rests on the target (RESTS_ON, `perception.grasps.resting_on`); or if it blocks some
+    of the target's grasp candidates (CROWDS; `blockers`, from `GraspDetector.detect_with_blockers`,
+    computed if not given): a target in plain view wedged between neighbours is as stuck as a hidden
+    one. If the target is not visible at all, nothing can be ruled out: every visible object is a
+    potential occluder (TARGET_UNSEEN). Several reasons are joined with " and ".
     """
     target_id = frame.target_id if target_id is None else target_id
     visible = [i for i in frame.visible_ids() if i != target_id]
     target = (frame.instance == target_id) & (frame.depth > 0)
     if not target.any():
-        return visible
+        return dict.fromkeys(visible, TARGET_UNSEEN)
 
     # In front: the ring around the target's pixels, compared with the nearest target depth nearby.
     kernel = np.ones((2 * dilation_px + 1, 2 * dilation_px + 1), dtype=np.uint8)
@@ -42,16 +57,18 @@ def occluders(frame: Frame, target_id: int | None = None, dilation_px: int = 5,
     nearest_target = cv2.erode(target_depth, kernel)  # min filter: the target's depth next to each pixel
     ring &= (frame.depth > 0) & (frame.instance != BACKGROUND_ID)
     ids, nearer = frame.instance[ring], frame.depth[ring] < nearest_target[ring] - depth_tol
-    found = {int(i) for i in np.unique(ids) if nearer[ids == i].mean() > 0.5}
+    reasons: dict[int, list[str]] = {int(i): [HIDES] for i in np.unique(ids) if nearer[ids == i].mean() > 0.5}
 
     # Resting on it: its points stand above the target's footprint.
     det = detector or GraspDetector()
     clouds = object_clouds(frame, scaled_stride(frame, det.object_stride))
-    found |= set(resting_on(clouds, det.footprint_cell, det.rest_rise).get(target_id, {}))
+    for i in resting_on(clouds, det.footprint_cell, det.rest_rise).get(target_id, {}):
+        reasons.setdefault(int(i), []).append(RESTS_ON)
     if blockers is None:
         blockers = det.detect_with_blockers(frame, only=(target_id,))[1].get(target_id, set())
-    found |= set(blockers) & set(visible)
-    return sorted(found)
+    for i in sorted(set(blockers) & set(visible)):
+        reasons.setdefault(int(i), []).append(CROWDS)
+    return {i: " and ".join(why) for i, why in sorted(reasons.items())}
 
 
 @dataclass(frozen=True)
@@ -70,6 +87,8 @@ class GraspSummary:
     """`occluders(frame, target_id)`."""
     target_visible_px: int = 0
     """Pixels showing the target."""
+    occluder_reasons: dict[int, str] = field(default_factory=dict)
+    """Why each of them is one (`occluder_reasons`)."""
 
 
 def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int | None = None,
@@ -77,7 +96,8 @@ def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int
                                blockers: Collection[int] | None = None) -> GraspSummary:
     """Q_target and Q_occlude from already detected `grasps` (any order); `blockers` as in `occluders`."""
     target_id = frame.target_id if target_id is None else target_id
-    occluder_ids = occluders(frame, target_id, detector=detector, blockers=blockers)
+    reasons = occluder_reasons(frame, target_id, detector=detector, blockers=blockers)
+    occluder_ids = sorted(reasons)
     best_target = max((g for g in grasps if g.object_id == target_id), key=lambda g: g.score, default=None)
     on_occluders = set(occluder_ids)
     best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=lambda g: g.score,
@@ -85,6 +105,7 @@ def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int
     return GraspSummary(q_target=best_target.score if best_target else 0.0,
                         q_occlude=best_occluder.score if best_occluder else 0.0,
                         best_target=best_target, best_occluder=best_occluder, occluder_ids=occluder_ids,
+                        occluder_reasons=reasons,
                         target_visible_px=int(np.count_nonzero(frame.instance == target_id)))
 
 

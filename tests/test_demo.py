@@ -49,6 +49,8 @@ def test_explanation_compares_scores_with_thresholds():
                          "Q_occlude 0.71 >= tau2 0.50 -> remove an occluder",
                          "acted on: object 3 (sugar_box)"]
     assert lines[3].startswith("outcome: remove -> removed") and "removed 3" in lines[3]
+    assert explain(step, {3: "sugar_box"}, "crowds the target's grasps")[2] == (
+        "acted on: object 3 (sugar_box), which crowds the target's grasps")
     skill = explain(step | {"tau1": None, "tau2": None, "acted_on": None, "action": "move_camera"}, {})
     assert "no thresholds" in skill[0] and skill[1] == "acted on: the camera"
 

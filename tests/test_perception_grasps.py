@@ -11,7 +11,15 @@ import pytest
 from perception.frame import REALSENSE_D435, Frame, look_at
 from perception.grasp_types import PANDA_HAND, Grasp
 from perception.grasps import FEATURES, GraspDetector, ScoreModel, detect_grasps, object_clouds, resting_on
-from perception.occlusion import occluders, summarise, target_and_occluder_scores, target_quality
+from perception.occlusion import (
+    CROWDS,
+    RESTS_ON,
+    occluder_reasons,
+    occluders,
+    summarise,
+    target_and_occluder_scores,
+    target_quality,
+)
 from perception.raycast import MeshInstance, box_mesh, render
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]  # (centre, size), axis-aligned
@@ -143,15 +151,16 @@ def test_partly_visible_target_behind_a_tall_box() -> None:
 
 
 def test_neighbours_that_block_every_grasp_of_a_visible_target_are_its_occluders() -> None:
-    # A small box in plain view, walled in 8 mm away on all sides: no finger fits, nothing hides it.
-    gap, target = 0.008, _box(1, (0.04, 0.04, 0.04), 0.0, 0.0)
+    # A small box in plain view, walled in 16 mm away on all sides: no finger (12 mm, plus margins)
+    # fits, nothing hides it and, this far apart, nothing counts as resting on it.
+    gap, target = 0.016, _box(1, (0.04, 0.04, 0.04), 0.0, 0.0)
     walls = [_box(2, (0.04, 0.04, 0.08), 0.04 + gap, 0.0), _box(3, (0.04, 0.04, 0.08), -0.04 - gap, 0.0),
              _box(4, (0.12 + 2 * gap, 0.04, 0.08), 0.0, 0.04 + gap),
              _box(5, (0.12 + 2 * gap, 0.04, 0.08), 0.0, -0.04 - gap)]
     far = _box(6, (0.04, 0.04, 0.04), 0.2, 0.2)
     above = np.array([0.02, 0.0, 0.6])
     walled = summarise(_view([target, *walls, far], eye=above))
-    assert walled.q_target == 0.0 and walled.occluder_ids == [2, 3, 4, 5]
+    assert walled.q_target == 0.0 and walled.occluder_reasons == dict.fromkeys([2, 3, 4, 5], CROWDS)
     assert walled.q_occlude > 0.6 and walled.best_occluder is not None
     free = summarise(_view([target, far], eye=above))
     assert free.q_target > 0.6 and free.occluder_ids == []
@@ -182,7 +191,7 @@ def test_object_resting_on_the_target_lowers_its_score() -> None:
     loaded = alone + [_box(2, (0.03, 0.03, 0.03), 0.0, 0.0, z0=0.04)]
     free, pinned = _view(alone), _view(loaded)
     assert 2 in resting_on(object_clouds(pinned)).get(1, {})
-    assert 2 in occluders(pinned)
+    assert 2 in occluders(pinned) and RESTS_ON in occluder_reasons(pinned)[2]
     q_free, q_pinned = summarise(free).q_target, summarise(pinned)
     assert q_pinned.q_target < q_free - 0.2
     assert q_pinned.q_occlude > 0.6
