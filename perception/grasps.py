@@ -245,7 +245,8 @@ class GraspDetector:
         in_column = in_x & (off_y <= fd / 2 + m)
         # Support: the first point ahead of the fingertips, or the table along the approach.
         ahead = in_column & (zs > fit.z_first[:, None] + 1e-3)
-        z_obstacle = np.where(ahead, zs, np.inf).min(axis=1)
+        ahead_z = np.where(ahead, zs, np.inf)
+        z_obstacle = ahead_z.min(axis=1)
         down = -rot[:, 2, 2]
         first_world_z = centre[2] + (rot[:, 2, 0] * fit.x_mid + rot[:, 2, 1] * fit.y_off
                                      + rot[:, 2, 2] * fit.z_first)
@@ -267,7 +268,7 @@ class GraspDetector:
                                   near_pts[:, 2] + centre[2], rot, fd / 2 + m, fl / 2 + m)
         index = np.flatnonzero(reaches & ~in_fingers.any(axis=1))
         # What stopped the tips short of the object, or is in a finger's way.
-        stopper = np.where(ahead, zs, np.inf).argmin(axis=1)
+        stopper = ahead_z.argmin(axis=1)
         short = ~pads_reach & (z_obstacle < z_table)
         blocking = set(near_labels[stopper[short]].tolist()) | set(near_labels[in_fingers.any(axis=0)].tolist())
         if index.size:
