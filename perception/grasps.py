@@ -119,9 +119,11 @@ class GraspDetector:
     """... and within the radius plus this against the palm (half its width plus a margin)."""
     pad_length: float = 0.025
     """Length of the finger pad from the fingertip back."""
-    min_pad_contact: float = 0.005
-    """Candidates whose pads reach less far than this onto the object (they would close above it,
-    e.g. when a neighbour keeps the fingertips up) are rejected."""
+    min_pad_contact: float = 0.015
+    """Candidates whose pads reach less far than this onto the object are rejected: they would close
+    on its top edge (e.g. when a neighbour keeps the fingertips up) or on a round object's cap above
+    its widest part, and squeeze it down instead of lifting it. Of 41 failed lifts in 351 simulated
+    grasps, 14 had the fingertips under 2.2 cm below the first surface, against 1 in 25 that lifted."""
     max_wedge_gap: float = 0.01
     """Candidates whose object, down to the depth the fingertips reach, falls this far short of the
     fitted contact on either side are rejected: that finger would close on air and slide the other
@@ -179,6 +181,9 @@ class GraspDetector:
         for label, pts in objects.items():
             if len(pts) < self.min_object_points or (only is not None and label not in only):
                 continue
+            # Fit to the object's points of both sampling grids: a point of the collision cloud on
+            # the object but outside its fit (a ball's silhouette) would stop the fingers above its bulge.
+            pts = np.concatenate([pts, scene_pts[scene_labels == label]])
             context = _ObjectContext(label=label, points=pts, scene_points=scene_pts,
                                      scene_labels=scene_labels, visible_support=support.get(label, 0.0),
                                      burden=burden.get(label, 0.0), frame=frame)

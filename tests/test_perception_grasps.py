@@ -197,6 +197,20 @@ def test_a_grasp_on_a_sliver_of_a_half_hidden_object_is_rejected() -> None:
     assert on_cube and all(g.details["object_extent"] > 0.05 for g in on_cube)
 
 
+def test_the_pads_of_every_grasp_on_a_ball_reach_down_to_its_widest_part() -> None:
+    # Pads that close on a ball's cap squeeze it down onto the table instead of lifting it.
+    r = 0.0325  # a tennis ball
+    mesh = o3d.geometry.TriangleMesh.create_sphere(radius=r, resolution=40)
+    ball = MeshInstance(np.asarray(mesh.vertices) + [0.0, 0.0, r], np.asarray(mesh.triangles), label=1,
+                        color=(0.8, 0.8, 0.2))
+    for eye in ([0.3, 0.1, 0.45], [0.45, 0.0, 0.30], [0.1, 0.05, 0.55], [-0.3, 0.2, 0.4]):
+        grasps = detect_grasps(_view([ball], eye=np.array(eye)))
+        assert grasps
+        for g in grasps:
+            tip = g.position + PANDA_HAND.tcp_from_tip * g.approach
+            assert tip[2] < r + 0.01, (eye, tip)
+
+
 def test_object_resting_on_the_target_lowers_its_score() -> None:
     alone = [_box(1, (0.06, 0.06, 0.04), 0.0, 0.0)]
     loaded = alone + [_box(2, (0.03, 0.03, 0.03), 0.0, 0.0, z0=0.04)]
