@@ -15,6 +15,7 @@ import numpy as np
 from perception.frame import BACKGROUND_ID, Frame
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector, object_clouds, resting_on, scaled_stride
+from perception.tsdf import WORKSPACE_HALF_WIDTH
 
 HIDES, RESTS_ON, CROWDS, TARGET_UNSEEN = ("hides the target", "rests on the target",
                                          "crowds the target's grasps", "may hide the unseen target")
@@ -71,6 +72,27 @@ def occluder_reasons(frame: Frame, target_id: int | None = None, dilation_px: in
     return {i: " and ".join(why) for i, why in sorted(reasons.items())}
 
 
+def hidden_table_area(frame: Frame, stride: int = 4, cell: float = 0.01,
+                      half_width: float = WORKSPACE_HALF_WIDTH) -> dict[int, float]:
+    """Per visible object, the workspace table area (m^2) it hides from this camera: where the rays
+    through its pixels would have met the table, on a `cell` grid. An unseen target is somewhere in
+    such shadows, so removing the object with the largest one reveals the most places it could be."""
+    ids = frame.instance[::stride, ::stride]
+    rays = frame.pixel_rays()[::stride, ::stride]
+    on_object = ids != BACKGROUND_ID
+    rays, ids = rays[on_object], ids[on_object]
+    direction = rays @ frame.cam_to_world[:3, :3].T
+    origin = frame.cam_to_world[:3, 3]
+    down = direction[:, 2] < -1e-6
+    t = -origin[2] / np.where(down, direction[:, 2], -1.0)
+    hit = origin[:2] + t[:, None] * direction[:, :2]
+    inside = down & (np.abs(hit) <= half_width).all(axis=1)
+    cells = np.floor(hit[inside] / cell).astype(np.int64)
+    keys = np.unique(np.column_stack([ids[inside].astype(np.int64), cells]), axis=0)
+    labels, counts = np.unique(keys[:, 0], return_counts=True)
+    return {int(i): float(n) * cell * cell for i, n in zip(labels, counts)}
+
+
 @dataclass(frozen=True)
 class GraspSummary:
     """What Algorithm 1 needs from one frame."""
@@ -100,8 +122,12 @@ def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int
     occluder_ids = sorted(reasons)
     best_target = max((g for g in grasps if g.object_id == target_id), key=lambda g: g.score, default=None)
     on_occluders = set(occluder_ids)
-    best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=lambda g: g.score,
-                        default=None)
+    value = lambda g: (g.score, 0.0)  # noqa: E731
+    if occluder_ids and all(why == TARGET_UNSEEN for why in reasons.values()):
+        # Nothing shows where the target is: weigh each grasp by the table area its object hides.
+        area = hidden_table_area(frame)
+        value = lambda g: (g.score * area.get(g.object_id, 0.0), g.score)  # noqa: E731
+    best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=value, default=None)
     return GraspSummary(q_target=best_target.score if best_target else 0.0,
                         q_occlude=best_occluder.score if best_occluder else 0.0,
                         best_target=best_target, best_occluder=best_occluder, occluder_ids=occluder_ids,

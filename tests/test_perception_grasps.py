@@ -14,6 +14,7 @@ from perception.grasps import FEATURES, GraspDetector, ScoreModel, detect_grasps
 from perception.occlusion import (
     CROWDS,
     RESTS_ON,
+    hidden_table_area,
     occluder_reasons,
     occluders,
     summarise,
@@ -251,3 +252,20 @@ def test_target_quality_is_q_target_without_the_rest(target_id: int) -> None:
               _cylinder(3, 0.03, 0.08, -0.05, 0.06), _box(4, (0.03, 0.03, 0.03), 0.0, 0.0, 0.05)]
     frame = _view(meshes, target_id=target_id)
     assert target_quality(frame) == summarise(frame).q_target > 0.0
+
+
+def test_with_the_target_out_of_sight_the_occluder_hiding_the_most_table_goes_first() -> None:
+    # Seen from +x, a 12 cm box hides the 4 cm target behind it; a small cube in the open has the
+    # better grasp (the box is 6.5 cm across, so less spare opening).
+    target, tall, cube = (_box(1, (0.04, 0.04, 0.04), -0.09, 0.0), _box(2, (0.065, 0.09, 0.12), 0.0, 0.0),
+                          _box(3, (0.04, 0.04, 0.04), 0.05, 0.15))
+    frame = _view([target, tall, cube], eye=np.array([0.45, 0.0, 0.25]))
+    assert not frame.target_mask().any()
+    area = hidden_table_area(frame)
+    assert area[2] > 3 * area[3] > 0
+    grasps, blockers = GraspDetector().detect_with_blockers(frame)
+    best = {i: max(g.score for g in grasps if g.object_id == i) for i in (2, 3)}
+    assert best[3] > best[2] > 0.6  # by score alone the cube would go first
+    summary = target_and_occluder_scores(grasps, frame, blockers=blockers.get(1, set()))
+    assert summary.occluder_ids == [2, 3] and summary.best_occluder.object_id == 2
+    assert summary.q_occlude == summary.best_occluder.score
