@@ -8,6 +8,8 @@ import numpy as np
 
 BACKGROUND_ID = 0
 """Instance id of every pixel that shows no object (table, floor, nothing)."""
+WORKSPACE_HALF_WIDTH = 0.25
+"""The workspace is the square x, y in [-0.25, 0.25] m on the table (z = 0)."""
 
 
 @dataclass(frozen=True)

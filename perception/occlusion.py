@@ -2,6 +2,8 @@
 
 `Q_target` is the best grasp score on the target, `Q_occlude` the best on any of its occluders
 (paper, section RL-based Decision-making); the policy's thresholds tau1, tau2 are compared to them.
+With the target out of sight every visible object is an occluder, and the one to remove is the one
+whose grasp score times hidden table area is highest (the paper does not say how to choose then).
 """
 
 from __future__ import annotations
@@ -12,10 +14,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from perception.frame import BACKGROUND_ID, Frame
+from perception.frame import BACKGROUND_ID, WORKSPACE_HALF_WIDTH, Frame
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector, object_clouds, resting_on, scaled_stride
-from perception.tsdf import WORKSPACE_HALF_WIDTH
 
 HIDES, RESTS_ON, CROWDS, TARGET_UNSEEN = ("hides the target", "rests on the target",
                                          "crowds the target's grasps", "may hide the unseen target")
@@ -100,7 +101,8 @@ class GraspSummary:
     q_target: float
     """Best grasp score on the target, 0.0 if it has none."""
     q_occlude: float
-    """Best grasp score among the occluders, 0.0 if none."""
+    """Score of the occluder grasp to execute, 0.0 if none: the best one, or with the target out of
+    sight the best by score times the table area its object hides (`hidden_table_area`)."""
     best_target: Grasp | None
     """The grasp behind q_target (what "grasp the target" executes)."""
     best_occluder: Grasp | None
@@ -122,11 +124,18 @@ def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int
     occluder_ids = sorted(reasons)
     best_target = max((g for g in grasps if g.object_id == target_id), key=lambda g: g.score, default=None)
     on_occluders = set(occluder_ids)
-    value = lambda g: (g.score, 0.0)  # noqa: E731
+    def value(grasp: Grasp) -> tuple[float, float]:
+        return grasp.score, 0.0
+
     if occluder_ids and all(why == TARGET_UNSEEN for why in reasons.values()):
-        # Nothing shows where the target is: weigh each grasp by the table area its object hides.
+        # Nothing shows where the target is ("largest first" in Danielczuk et al.'s mechanical search):
+        # weigh each grasp by the table area its object hides, lift chance times places revealed.
         area = hidden_table_area(frame)
-        value = lambda g: (g.score * area.get(g.object_id, 0.0), g.score)  # noqa: E731
+        reasons = {i: f"{why}, hiding {area.get(i, 0.0) * 1e4:.0f} cm2 of table" for i, why in reasons.items()}
+
+        def value(grasp: Grasp) -> tuple[float, float]:
+            return grasp.score * area.get(grasp.object_id, 0.0), grasp.score
+
     best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=value, default=None)
     return GraspSummary(q_target=best_target.score if best_target else 0.0,
                         q_occlude=best_occluder.score if best_occluder else 0.0,

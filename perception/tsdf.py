@@ -28,16 +28,13 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 
-from perception.frame import BACKGROUND_ID, CameraIntrinsics, Frame, pixel_rays
+from perception.frame import BACKGROUND_ID, WORKSPACE_HALF_WIDTH, CameraIntrinsics, Frame, pixel_rays
 
 OTHER_SURFACE_ID = 10_000
 """Instance id `render` gives fused surface that is neither the target nor the table."""
 
 TABLE_LABEL_HEIGHT = 0.005
 """Non-target surface below this height (metres above the table top) renders as background."""
-
-WORKSPACE_HALF_WIDTH = 0.25
-"""The workspace is the square x, y in [-0.25, 0.25] m on the table (z = 0)."""
 
 
 @dataclass(frozen=True)

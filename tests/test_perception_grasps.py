@@ -269,3 +269,4 @@ def test_with_the_target_out_of_sight_the_occluder_hiding_the_most_table_goes_fi
     summary = target_and_occluder_scores(grasps, frame, blockers=blockers.get(1, set()))
     assert summary.occluder_ids == [2, 3] and summary.best_occluder.object_id == 2
     assert summary.q_occlude == summary.best_occluder.score
+    assert summary.occluder_reasons[2].startswith("may hide the unseen target, hiding")
