@@ -2,6 +2,8 @@
 
 `Q_target` is the best grasp score on the target, `Q_occlude` the best on any of its occluders
 (paper, section RL-based Decision-making); the policy's thresholds tau1, tau2 are compared to them.
+With the target out of sight every visible object is an occluder, and the one to remove is the one
+whose grasp score times hidden table area is highest (the paper does not say how to choose then).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from perception.frame import BACKGROUND_ID, Frame
+from perception.frame import BACKGROUND_ID, WORKSPACE_HALF_WIDTH, Frame
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector, object_clouds, resting_on, scaled_stride
 
@@ -71,6 +73,27 @@ def occluder_reasons(frame: Frame, target_id: int | None = None, dilation_px: in
     return {i: " and ".join(why) for i, why in sorted(reasons.items())}
 
 
+def hidden_table_area(frame: Frame, stride: int = 4, cell: float = 0.01,
+                      half_width: float = WORKSPACE_HALF_WIDTH) -> dict[int, float]:
+    """Per visible object, the workspace table area (m^2) it hides from this camera: where the rays
+    through its pixels would have met the table, on a `cell` grid. An unseen target is somewhere in
+    such shadows, so removing the object with the largest one reveals the most places it could be."""
+    ids = frame.instance[::stride, ::stride]
+    rays = frame.pixel_rays()[::stride, ::stride]
+    on_object = ids != BACKGROUND_ID
+    rays, ids = rays[on_object], ids[on_object]
+    direction = rays @ frame.cam_to_world[:3, :3].T
+    origin = frame.cam_to_world[:3, 3]
+    down = direction[:, 2] < -1e-6
+    t = -origin[2] / np.where(down, direction[:, 2], -1.0)
+    hit = origin[:2] + t[:, None] * direction[:, :2]
+    inside = down & (np.abs(hit) <= half_width).all(axis=1)
+    cells = np.floor(hit[inside] / cell).astype(np.int64)
+    keys = np.unique(np.column_stack([ids[inside].astype(np.int64), cells]), axis=0)
+    labels, counts = np.unique(keys[:, 0], return_counts=True)
+    return {int(i): float(n) * cell * cell for i, n in zip(labels, counts)}
+
+
 @dataclass(frozen=True)
 class GraspSummary:
     """What Algorithm 1 needs from one frame."""
@@ -78,7 +101,8 @@ class GraspSummary:
     q_target: float
     """Best grasp score on the target, 0.0 if it has none."""
     q_occlude: float
-    """Best grasp score among the occluders, 0.0 if none."""
+    """Score of the occluder grasp to execute, 0.0 if none: the best one, or with the target out of
+    sight the best by score times the table area its object hides (`hidden_table_area`)."""
     best_target: Grasp | None
     """The grasp behind q_target (what "grasp the target" executes)."""
     best_occluder: Grasp | None
@@ -100,8 +124,19 @@ def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int
     occluder_ids = sorted(reasons)
     best_target = max((g for g in grasps if g.object_id == target_id), key=lambda g: g.score, default=None)
     on_occluders = set(occluder_ids)
-    best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=lambda g: g.score,
-                        default=None)
+    def value(grasp: Grasp) -> tuple[float, float]:
+        return grasp.score, 0.0
+
+    if occluder_ids and all(why == TARGET_UNSEEN for why in reasons.values()):
+        # Nothing shows where the target is ("largest first" in Danielczuk et al.'s mechanical search):
+        # weigh each grasp by the table area its object hides, lift chance times places revealed.
+        area = hidden_table_area(frame)
+        reasons = {i: f"{why}, hiding {area.get(i, 0.0) * 1e4:.0f} cm2 of table" for i, why in reasons.items()}
+
+        def value(grasp: Grasp) -> tuple[float, float]:
+            return grasp.score * area.get(grasp.object_id, 0.0), grasp.score
+
+    best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=value, default=None)
     return GraspSummary(q_target=best_target.score if best_target else 0.0,
                         q_occlude=best_occluder.score if best_occluder else 0.0,
                         best_target=best_target, best_occluder=best_occluder, occluder_ids=occluder_ids,

@@ -14,6 +14,7 @@ from perception.grasps import FEATURES, GraspDetector, ScoreModel, detect_grasps
 from perception.occlusion import (
     CROWDS,
     RESTS_ON,
+    hidden_table_area,
     occluder_reasons,
     occluders,
     summarise,
@@ -186,6 +187,31 @@ def test_a_grasp_that_would_close_one_finger_on_air_is_rejected() -> None:
     assert detect_grasps(_view([_leaning_box(0.0)], eye=side))  # lying flat it is graspable
 
 
+def test_a_grasp_on_a_sliver_of_a_half_hidden_object_is_rejected() -> None:
+    # A 6 cm cube seen from +x with a tall box in front of all but its last 1.5 cm along y: across
+    # that sliver the fit is under a centimetre wide, and one finger would come down inside the cube.
+    cube, front = _box(1, (0.06, 0.06, 0.06), 0.0, 0.0), _box(2, (0.04, 0.20, 0.16), 0.07, -0.085)
+    frame = _view([cube, front], eye=np.array([0.45, 0.0, 0.30]))
+    on_cube = [g for g in GraspDetector(hidden_contact_probe=0.0).detect(frame) if g.object_id == 1]
+    assert any(g.details["object_extent"] < 0.02 for g in on_cube)  # what the check removes
+    on_cube = [g for g in GraspDetector().detect(frame) if g.object_id == 1]
+    assert on_cube and all(g.details["object_extent"] > 0.05 for g in on_cube)
+
+
+def test_the_pads_of_every_grasp_on_a_ball_reach_down_to_its_widest_part() -> None:
+    # Pads that close on a ball's cap squeeze it down onto the table instead of lifting it.
+    r = 0.0325  # a tennis ball
+    mesh = o3d.geometry.TriangleMesh.create_sphere(radius=r, resolution=40)
+    ball = MeshInstance(np.asarray(mesh.vertices) + [0.0, 0.0, r], np.asarray(mesh.triangles), label=1,
+                        color=(0.8, 0.8, 0.2))
+    for eye in ([0.3, 0.1, 0.45], [0.45, 0.0, 0.30], [0.1, 0.05, 0.55], [-0.3, 0.2, 0.4]):
+        grasps = detect_grasps(_view([ball], eye=np.array(eye)))
+        assert grasps
+        for g in grasps:
+            tip = g.position + PANDA_HAND.tcp_from_tip * g.approach
+            assert tip[2] < r + 0.01, (eye, tip)
+
+
 def test_object_resting_on_the_target_lowers_its_score() -> None:
     alone = [_box(1, (0.06, 0.06, 0.04), 0.0, 0.0)]
     loaded = alone + [_box(2, (0.03, 0.03, 0.03), 0.0, 0.0, z0=0.04)]
@@ -226,3 +252,21 @@ def test_target_quality_is_q_target_without_the_rest(target_id: int) -> None:
               _cylinder(3, 0.03, 0.08, -0.05, 0.06), _box(4, (0.03, 0.03, 0.03), 0.0, 0.0, 0.05)]
     frame = _view(meshes, target_id=target_id)
     assert target_quality(frame) == summarise(frame).q_target > 0.0
+
+
+def test_with_the_target_out_of_sight_the_occluder_hiding_the_most_table_goes_first() -> None:
+    # Seen from +x, a 12 cm box hides the 4 cm target behind it; a small cube in the open has the
+    # better grasp (the box is 6.5 cm across, so less spare opening).
+    target, tall, cube = (_box(1, (0.04, 0.04, 0.04), -0.09, 0.0), _box(2, (0.065, 0.09, 0.12), 0.0, 0.0),
+                          _box(3, (0.04, 0.04, 0.04), 0.05, 0.15))
+    frame = _view([target, tall, cube], eye=np.array([0.45, 0.0, 0.25]))
+    assert not frame.target_mask().any()
+    area = hidden_table_area(frame)
+    assert area[2] > 3 * area[3] > 0
+    grasps, blockers = GraspDetector().detect_with_blockers(frame)
+    best = {i: max(g.score for g in grasps if g.object_id == i) for i in (2, 3)}
+    assert best[3] > best[2] > 0.6  # by score alone the cube would go first
+    summary = target_and_occluder_scores(grasps, frame, blockers=blockers.get(1, set()))
+    assert summary.occluder_ids == [2, 3] and summary.best_occluder.object_id == 2
+    assert summary.q_occlude == summary.best_occluder.score
+    assert summary.occluder_reasons[2].startswith("may hide the unseen target, hiding")
