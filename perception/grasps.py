@@ -5,10 +5,12 @@ and tilted approach directions whose closing axes are spread over 180 degrees fr
 principal axes. Each candidate is fitted to the object's back-projected points in its own grasp
 frame (see `perception.grasp_types`): the opening from the object's extent across the closing axis,
 the TCP depth from the first surface and the first thing ahead of the fingertips (the hand is
-raised rather than put below z = min_hand_z). Candidates that are too wide, whose pads would close
-above the object, or whose fingers or swept palm meet the visible scene are rejected; the rest are
-scored by `ScoreModel`, a logistic model over features in [0, 1] that predict whether the lift
-succeeds. The table is the plane z = 0; its points are not tested one by one.
+raised rather than put below z = min_hand_z). Candidates are rejected that are too wide, whose pads
+would reach less than `min_pad_contact` onto the object or close on a slanted face (`max_wedge_gap`),
+whose contact may lie out of sight behind another object (`hidden_contact_probe`), or whose fingers
+or swept palm meet the visible scene; the rest are scored by `ScoreModel`, a logistic model over
+features in [0, 1] that predict whether the lift succeeds. The table is the plane z = 0; its points
+are not tested one by one.
 
 Hidden geometry is filled in with the usual single-view assumption: what lies below a visible
 point, down to the table, is solid (so fingers cannot pass under the seen top of a box), and an
