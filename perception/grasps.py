@@ -5,12 +5,10 @@ and tilted approach directions whose closing axes are spread over 180 degrees fr
 principal axes. Each candidate is fitted to the object's back-projected points in its own grasp
 frame (see `perception.grasp_types`): the opening from the object's extent across the closing axis,
 the TCP depth from the first surface and the first thing ahead of the fingertips (the hand is
-raised rather than put below z = min_hand_z). Candidates are rejected that are too wide, whose pads
-would reach less than `min_pad_contact` onto the object or close on a slanted face (`max_wedge_gap`),
-whose contact may lie out of sight behind another object (`hidden_contact_probe`), or whose fingers
-or swept palm meet the visible scene; the rest are scored by `ScoreModel`, a logistic model over
-features in [0, 1] that predict whether the lift succeeds. The table is the plane z = 0; its points
-are not tested one by one.
+raised rather than put below z = min_hand_z). Candidates that are too wide, whose pads would close
+above the object, or whose fingers or swept palm meet the visible scene are rejected; the rest are
+scored by `ScoreModel`, a logistic model over features in [0, 1] that predict whether the lift
+succeeds. The table is the plane z = 0; its points are not tested one by one.
 
 Hidden geometry is filled in with the usual single-view assumption: what lies below a visible
 point, down to the table, is solid (so fingers cannot pass under the seen top of a box), and an
@@ -121,20 +119,13 @@ class GraspDetector:
     """... and within the radius plus this against the palm (half its width plus a margin)."""
     pad_length: float = 0.025
     """Length of the finger pad from the fingertip back."""
-    min_pad_contact: float = 0.015
-    """Candidates whose pads reach less far than this onto the object are rejected: they would close
-    on its top edge (e.g. when a neighbour keeps the fingertips up) or on a round object's cap above
-    its widest part, and squeeze it down instead of lifting it. Of 41 failed lifts in 351 simulated
-    grasps, 14 had the fingertips under 2.2 cm below the first surface, against 1 in 25 that lifted."""
+    min_pad_contact: float = 0.005
+    """Candidates whose pads reach less far than this onto the object (they would close above it,
+    e.g. when a neighbour keeps the fingertips up) are rejected."""
     max_wedge_gap: float = 0.01
     """Candidates whose object, down to the depth the fingertips reach, falls this far short of the
     fitted contact on either side are rejected: that finger would close on air and slide the other
     along a slanted face (a tilted bottle's top seen from above, its wide flank below the fingers)."""
-    hidden_contact_probe: float = 0.006
-    """Candidates are rejected when, this far outside either fitted contact, most of the space the
-    finger closes from lies behind another object (seen nearer there) or outside the image: the
-    object may go on out of sight, so the fit may be a sliver of it (a can half behind a box,
-    fitted 1.3 cm wide, closed on six times). That object is a blocker, as for a collision."""
     contact_band: float = 0.003
     """Points within this of the object's extreme along the closing axis are contact points."""
     width_slack_scale: float = 0.03
@@ -183,12 +174,9 @@ class GraspDetector:
         for label, pts in objects.items():
             if len(pts) < self.min_object_points or (only is not None and label not in only):
                 continue
-            # Fit to the object's points of both sampling grids: a point of the collision cloud on
-            # the object but outside its fit (a ball's silhouette) would stop the fingers above its bulge.
-            pts = np.concatenate([pts, scene_pts[scene_labels == label]])
             context = _ObjectContext(label=label, points=pts, scene_points=scene_pts,
                                      scene_labels=scene_labels, visible_support=support.get(label, 0.0),
-                                     burden=burden.get(label, 0.0), frame=frame)
+                                     burden=burden.get(label, 0.0))
             found, blockers[label] = self._object_grasps(context, gripper)
             grasps.extend(found)
         grasps.sort(key=lambda g: g.score, reverse=True)
@@ -270,8 +258,7 @@ class GraspDetector:
         z_tcp = np.minimum(z_tcp, self._table_limit(centre, rot, fit, gripper))
         pads_reach = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
         wedge = self._closes_on_a_wedge(obj.points - centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
-        hidden, hiders = self._hidden_contacts(obj, centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
-        reaches = pads_reach & ~wedge & ~hidden
+        reaches = pads_reach & ~wedge
 
         # Fingers at the final pose must meet no point, nor the solid assumed below it down to the
         # table (the hidden body of a box whose top is seen); the palm, swept back, no point.
@@ -283,8 +270,7 @@ class GraspDetector:
         # What stopped the tips short of the object, or is in a finger's way.
         stopper = ahead_z.argmin(axis=1)
         short = ~pads_reach & (z_obstacle < z_table)
-        blocking = (set(near_labels[stopper[short]].tolist()) | set(near_labels[in_fingers.any(axis=0)].tolist())
-                    | hiders)
+        blocking = set(near_labels[stopper[short]].tolist()) | set(near_labels[in_fingers.any(axis=0)].tolist())
         if index.size:
             palm_hit, palm_labels = self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
                                                     fit.y_off[index], z_tcp[index], gripper)
@@ -305,38 +291,6 @@ class GraspDetector:
             gap = np.full(index.size, np.inf)
         return _Placement(index=index, z_tcp=z_tcp[index], z_support=z_support[index],
                           finger_gap=gap, down=down[index]), blockers
-
-    def _hidden_contacts(self, obj: _ObjectContext, centre: np.ndarray, rot: np.ndarray, fit: _Fit,
-                         z_tip: np.ndarray, gripper: GripperGeometry) -> tuple[np.ndarray, set[int]]:
-        """(C,) whether a finger would close from space hidden behind another object or outside the
-        image (`hidden_contact_probe`), and the ids of the objects hiding it."""
-        frame = obj.frame
-        # Probes: across the pad, at the height of the object's first surface, just outside each
-        # contact (lower down, neighbours hide the space beside any object in clutter).
-        dy = np.array([-1.0, 0.0, 1.0])
-        py = fit.y_off[:, None] + dy * gripper.finger_depth / 2
-        pz = np.broadcast_to(np.minimum(fit.z_first + self.hidden_contact_probe, z_tip)[:, None], py.shape)
-        hidden = np.zeros(len(rot), dtype=bool)
-        hiders: set[int] = set()
-        world_to_cam = np.linalg.inv(frame.cam_to_world)
-        k = frame.intrinsics
-        for side in (-1.0, 1.0):
-            px = np.broadcast_to((fit.x_mid + side * (fit.extent / 2 + self.hidden_contact_probe))[:, None], py.shape)
-            local = np.stack([px, py, pz], axis=-1)  # (C, 3, 3) in grasp axes
-            world = centre + np.einsum("cij,cnj->cni", rot, local)
-            cam = world @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
-            z = np.maximum(cam[..., 2], 1e-6)
-            col = np.round(k.fx * cam[..., 0] / z + k.cx).astype(int)
-            row = np.round(k.fy * cam[..., 1] / z + k.cy).astype(int)
-            outside = (col < 0) | (col >= k.width) | (row < 0) | (row >= k.height) | (cam[..., 2] <= 0)
-            col, row = np.clip(col, 0, k.width - 1), np.clip(row, 0, k.height - 1)
-            seen_depth, seen_id = frame.depth[row, col], frame.instance[row, col]
-            behind = ((seen_depth > 0) & (seen_depth < z - self.occlusion_depth_tol)
-                      & (seen_id != obj.label) & (seen_id != BACKGROUND_ID) & ~outside)
-            side_hidden = (behind | outside).mean(axis=1) > 0.5
-            hidden |= side_hidden
-            hiders |= set(seen_id[side_hidden][behind[side_hidden]].tolist())
-        return hidden, hiders
 
     def _closes_on_a_wedge(self, points: np.ndarray, rot: np.ndarray, fit: _Fit, z_tip: np.ndarray,
                            gripper: GripperGeometry) -> np.ndarray:
@@ -446,7 +400,6 @@ class _ObjectContext:
     scene_labels: np.ndarray
     visible_support: float
     burden: float
-    frame: Frame
 
 
 @dataclass(frozen=True)

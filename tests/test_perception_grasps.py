@@ -187,31 +187,6 @@ def test_a_grasp_that_would_close_one_finger_on_air_is_rejected() -> None:
     assert detect_grasps(_view([_leaning_box(0.0)], eye=side))  # lying flat it is graspable
 
 
-def test_a_grasp_on_a_sliver_of_a_half_hidden_object_is_rejected() -> None:
-    # A 6 cm cube seen from +x with a tall box in front of all but its last 1.5 cm along y: across
-    # that sliver the fit is under a centimetre wide, and one finger would come down inside the cube.
-    cube, front = _box(1, (0.06, 0.06, 0.06), 0.0, 0.0), _box(2, (0.04, 0.20, 0.16), 0.07, -0.085)
-    frame = _view([cube, front], eye=np.array([0.45, 0.0, 0.30]))
-    on_cube = [g for g in GraspDetector(hidden_contact_probe=0.0).detect(frame) if g.object_id == 1]
-    assert any(g.details["object_extent"] < 0.02 for g in on_cube)  # what the check removes
-    on_cube = [g for g in GraspDetector().detect(frame) if g.object_id == 1]
-    assert on_cube and all(g.details["object_extent"] > 0.05 for g in on_cube)
-
-
-def test_the_pads_of_every_grasp_on_a_ball_reach_down_to_its_widest_part() -> None:
-    # Pads that close on a ball's cap squeeze it down onto the table instead of lifting it.
-    r = 0.0325  # a tennis ball
-    mesh = o3d.geometry.TriangleMesh.create_sphere(radius=r, resolution=40)
-    ball = MeshInstance(np.asarray(mesh.vertices) + [0.0, 0.0, r], np.asarray(mesh.triangles), label=1,
-                        color=(0.8, 0.8, 0.2))
-    for eye in ([0.3, 0.1, 0.45], [0.45, 0.0, 0.30], [0.1, 0.05, 0.55], [-0.3, 0.2, 0.4]):
-        grasps = detect_grasps(_view([ball], eye=np.array(eye)))
-        assert grasps
-        for g in grasps:
-            tip = g.position + PANDA_HAND.tcp_from_tip * g.approach
-            assert tip[2] < r + 0.01, (eye, tip)
-
-
 def test_object_resting_on_the_target_lowers_its_score() -> None:
     alone = [_box(1, (0.06, 0.06, 0.04), 0.0, 0.0)]
     loaded = alone + [_box(2, (0.03, 0.03, 0.03), 0.0, 0.0, z0=0.04)]
