@@ -124,17 +124,15 @@ def target_and_occluder_scores(grasps: list[Grasp], frame: Frame, target_id: int
     occluder_ids = sorted(reasons)
     best_target = max((g for g in grasps if g.object_id == target_id), key=lambda g: g.score, default=None)
     on_occluders = set(occluder_ids)
-    def value(grasp: Grasp) -> tuple[float, float]:
-        return grasp.score, 0.0
-
-    if occluder_ids and all(why == TARGET_UNSEEN for why in reasons.values()):
-        # Nothing shows where the target is ("largest first" in Danielczuk et al.'s mechanical search):
-        # weigh each grasp by the table area its object hides, lift chance times places revealed.
-        area = hidden_table_area(frame)
+    # Nothing shows where the target is ("largest first" in Danielczuk et al.'s mechanical search):
+    # weigh each grasp by the table area its object hides, lift chance times places revealed.
+    unseen = bool(occluder_ids) and all(why == TARGET_UNSEEN for why in reasons.values())
+    area = hidden_table_area(frame) if unseen else {}
+    if unseen:
         reasons = {i: f"{why}, hiding {area.get(i, 0.0) * 1e4:.0f} cm2 of table" for i, why in reasons.items()}
 
-        def value(grasp: Grasp) -> tuple[float, float]:
-            return grasp.score * area.get(grasp.object_id, 0.0), grasp.score
+    def value(grasp: Grasp) -> tuple[float, float]:
+        return (grasp.score * area.get(grasp.object_id, 0.0), grasp.score) if unseen else (grasp.score, 0.0)
 
     best_occluder = max((g for g in grasps if g.object_id in on_occluders), key=value, default=None)
     return GraspSummary(q_target=best_target.score if best_target else 0.0,
