@@ -96,6 +96,16 @@ class Frame:
 _RAY_CACHE: dict[CameraIntrinsics, np.ndarray] = {}
 
 
+def rays_to_table(origin: np.ndarray, directions: np.ndarray,
+                  half_width: float = WORKSPACE_HALF_WIDTH) -> tuple[np.ndarray, np.ndarray]:
+    """Where rays from `origin` along (N, 3) world `directions` meet the table plane z = 0: (N, 2) x, y,
+    and whether each meets it ahead of the origin inside the workspace."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t = -origin[2] / directions[:, 2]
+        xy = origin[:2] + t[:, None] * directions[:, :2]
+    return xy, (t > 0) & np.all(np.abs(xy) <= half_width, axis=1)
+
+
 def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
     """(H, W, 3) camera-frame directions through each pixel centre, z component 1 (cached per lens)."""
     rays = _RAY_CACHE.get(intrinsics)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from perception.frame import BACKGROUND_ID, WORKSPACE_HALF_WIDTH, Frame
+from perception.frame import BACKGROUND_ID, WORKSPACE_HALF_WIDTH, Frame, rays_to_table
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector, object_clouds, resting_on, scaled_stride
 
@@ -82,12 +82,7 @@ def hidden_table_area(frame: Frame, stride: int = 4, cell: float = 0.01,
     rays = frame.pixel_rays()[::stride, ::stride]
     on_object = ids != BACKGROUND_ID
     rays, ids = rays[on_object], ids[on_object]
-    direction = rays @ frame.cam_to_world[:3, :3].T
-    origin = frame.cam_to_world[:3, 3]
-    down = direction[:, 2] < -1e-6
-    t = -origin[2] / np.where(down, direction[:, 2], -1.0)
-    hit = origin[:2] + t[:, None] * direction[:, :2]
-    inside = down & (np.abs(hit) <= half_width).all(axis=1)
+    hit, inside = rays_to_table(frame.cam_to_world[:3, 3], rays @ frame.cam_to_world[:3, :3].T, half_width)
     cells = np.floor(hit[inside] / cell).astype(np.int64)
     keys = np.unique(np.column_stack([ids[inside].astype(np.int64), cells]), axis=0)
     labels, counts = np.unique(keys[:, 0], return_counts=True)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 
-from perception.frame import BACKGROUND_ID, WORKSPACE_HALF_WIDTH, CameraIntrinsics, Frame, pixel_rays
+from perception.frame import BACKGROUND_ID, CameraIntrinsics, Frame, pixel_rays, rays_to_table
 
 OTHER_SURFACE_ID = 10_000
 """Instance id `render` gives fused surface that is neither the target nor the table."""
@@ -213,10 +213,7 @@ class TargetTSDF:
             rgb[seen] = _KIND_RGB[kind] * (0.35 + 0.65 * lambert)[:, None]
 
         # Rays that find no observed surface but reach the table inside the workspace look into the unknown.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_table = -origin[2] / dirs[:, 2]
-        table_xy = origin[:2] + t_table[:, None] * dirs[:, :2]
-        into_workspace = (t_table > 0) & np.all(np.abs(table_xy) <= WORKSPACE_HALF_WIDTH, axis=1)
+        _, into_workspace = rays_to_table(origin, dirs)
         unobserved = back_face | (no_hit & into_workspace)
 
         return Frame(rgb=np.clip(rgb * 255.0, 0, 255).astype(np.uint8).reshape(h, w, 3),
