@@ -12,9 +12,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
-"""Mirrors `agents.xpgrl.SHIPPED_CHECKPOINTS` (that module imports torch): `<folder>/config.json` per shipped agent."""
+"""Mirrors `agents.thresholds.xpgrl.SHIPPED_CHECKPOINTS` (that module imports torch): `<folder>/config.json` per shipped agent."""
 CHECKPOINT_CONFIG = "config.json"
-"""Mirrors `agents.checkpoint.CONFIG`: the file every checkpoint folder has."""
+"""Mirrors `agents.common.checkpoint.CONFIG`: the file every checkpoint folder has."""
 
 READY, NEEDS_CHECKPOINT, PLANNED = "ready", "needs checkpoint", "planned"
 
@@ -29,13 +29,13 @@ class AgentEntry:
 
 
 AGENTS: dict[str, AgentEntry] = {
-    "xpgrl": AgentEntry("agents.xpgrl:XPGRLAgent",
+    "xpgrl": AgentEntry("agents.thresholds.xpgrl:XPGRLAgent",
                         "PPO outputs thresholds (tau1, tau2); Algorithm 1 picks grasp / remove occluder / NBV",
                         checkpoint="xpgrl"),
-    "xpgrl-no-pg": AgentEntry("agents.ablations:NoPriorityGuidanceAgent",
+    "xpgrl-no-pg": AgentEntry("agents.thresholds.ablations:NoPriorityGuidanceAgent",
                               "ablation: the same network picks the primitive directly (no priority guidance)",
                               checkpoint="xpgrl-no-pg"),
-    "xpgrl-no-nbv": AgentEntry("agents.ablations:NoNBVAgent",
+    "xpgrl-no-nbv": AgentEntry("agents.thresholds.ablations:NoNBVAgent",
                                "ablation: thresholds, NBV disabled; nothing feasible = failure",
                                checkpoint="xpgrl-no-nbv"),
     "vpg": AgentEntry("agents.vpg:TargetOrientedVPGAgent",
@@ -44,9 +44,9 @@ AGENTS: dict[str, AgentEntry] = {
                                "Hierarchical Policy Learning (Zenkri et al. 2022)"),
     "mpgnet": AgentEntry("agents.mpgnet:MPGNetAgent",
                          "MPGNet (Li et al. 2024): move, push, grasp Q-maps with heuristic selection"),
-    "fixed-threshold": AgentEntry("agents.references:FixedThresholdAgent",
+    "fixed-threshold": AgentEntry("agents.thresholds.references:FixedThresholdAgent",
                                   "Algorithm 1 with constant thresholds"),
-    "random": AgentEntry("agents.references:RandomAgent", "a random feasible primitive: the floor"),
+    "random": AgentEntry("agents.thresholds.references:RandomAgent", "a random feasible primitive: the floor"),
 }
 
 

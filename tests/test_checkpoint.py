@@ -12,8 +12,8 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from agents.ablations import NoNBVAgent, NoPriorityGuidanceAgent
-from agents.checkpoint import (
+from agents.thresholds.ablations import NoNBVAgent, NoPriorityGuidanceAgent
+from agents.common.checkpoint import (
     CONFIG,
     NORMALIZATION,
     OPTIMIZER,
@@ -28,8 +28,8 @@ from agents.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from agents.networks import network_config
-from agents.xpgrl import XPGRLAgent
+from agents.common.networks import network_config
+from agents.thresholds.xpgrl import XPGRLAgent
 
 OBS = spaces.Box(0, 255, (2, 120, 160), np.uint8)
 THRESHOLDS = spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -142,7 +142,7 @@ def test_agent_applies_the_saved_normalisation(saved):
 
 
 def test_ablations_swap_only_their_wrapper(saved, checkpoint):
-    from agents.wrappers import SkillEnv, ThresholdEnv
+    from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
     from envs.mechanical_search_env import MechanicalSearchEnv
 
     _edit_config(checkpoint, lambda c: c.update(agent="xpgrl-no-nbv"))
@@ -156,9 +156,9 @@ def test_ablations_swap_only_their_wrapper(saved, checkpoint):
 
 
 def test_shipped_checkpoint_or_a_clear_error(saved, tmp_path, monkeypatch):
-    import agents.xpgrl
+    import agents.thresholds.xpgrl
 
-    monkeypatch.setattr(agents.xpgrl, "SHIPPED_CHECKPOINTS", tmp_path)
+    monkeypatch.setattr(agents.thresholds.xpgrl, "SHIPPED_CHECKPOINTS", tmp_path)
     with pytest.raises(CheckpointError, match="xpgrl train --agent xpgrl-no-nbv"):
         NoNBVAgent()
     shutil.copytree(saved["xpgrl"][0], tmp_path / "xpgrl")
@@ -167,7 +167,7 @@ def test_shipped_checkpoint_or_a_clear_error(saved, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("agent", ["xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv"])
 def test_shipped_checkpoints_load_and_are_small(agent):
-    from agents.xpgrl import SHIPPED_CHECKPOINTS
+    from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS
 
     directory = SHIPPED_CHECKPOINTS / agent
     if not directory.exists():

@@ -42,7 +42,7 @@ def test_agents_lists_every_registered_name(capsys):
 def test_agents_imports_nothing_heavy():
     code = ("import sys; from xpgrl_cli.app import main\n"
             "try:\n    main(['agents'])\nexcept SystemExit as e:\n    assert e.code == 0\n"
-            "heavy = [m for m in ('torch', 'pybullet', 'open3d', 'stable_baselines3', 'cv2', 'agents.xpgrl') "
+            "heavy = [m for m in ('torch', 'pybullet', 'open3d', 'stable_baselines3', 'cv2', 'agents.thresholds.xpgrl') "
             "if m in sys.modules]\n"
             "assert not heavy, heavy")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -55,7 +55,7 @@ def test_agent_status_follows_the_shipped_checkpoint(tmp_path, monkeypatch, caps
 
     monkeypatch.setattr(registry, "SHIPPED_CHECKPOINTS", tmp_path)
     monkeypatch.setitem(registry.AGENTS, "fake-learned",
-                        registry.AgentEntry("agents.references:RandomAgent", "fake learned agent", checkpoint="fake"))
+                        registry.AgentEntry("agents.thresholds.references:RandomAgent", "fake learned agent", checkpoint="fake"))
     monkeypatch.setitem(registry.AGENTS, "fake-planned",
                         registry.AgentEntry("agents.no_such_module:Agent", "fake planned agent"))
     assert registry.status("fake-learned") == registry.NEEDS_CHECKPOINT
@@ -75,8 +75,8 @@ def test_agent_status_follows_the_shipped_checkpoint(tmp_path, monkeypatch, caps
 def test_registry_mirrors_the_checkpoint_layout():
     # The registry replicates these paths to stay torch-free; they must agree with the loaders.
     from agents import registry
-    from agents.checkpoint import CONFIG
-    from agents.xpgrl import SHIPPED_CHECKPOINTS, PPOAgent
+    from agents.common.checkpoint import CONFIG
+    from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS, PPOAgent
 
     assert registry.CHECKPOINT_CONFIG == CONFIG and registry.SHIPPED_CHECKPOINTS == SHIPPED_CHECKPOINTS
     for name, entry in registry.AGENTS.items():

@@ -7,7 +7,7 @@ import json
 import imageio.v3 as iio
 import pytest
 
-from agents.demo import explain
+from agents.runners.demo import explain
 from xpgrl_cli.app import main
 
 

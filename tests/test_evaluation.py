@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from agents.evaluation import EvaluationError, evaluate, options_id, run_episode
+from agents.runners.evaluation import EvaluationError, evaluate, options_id, run_episode
 from agents.registry import make_agent
 from reports.records import (
     EPISODE_COLUMNS,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.priority import Branch, Decision, PriorityPerception, choose_branch, plan
-from agents.references import FixedThresholdAgent
+from agents.thresholds.priority import Branch, Decision, PriorityPerception, choose_branch, plan
+from agents.thresholds.references import FixedThresholdAgent
 from agents.registry import AGENTS, UnknownAgentError, check_name, make_agent
 from envs.primitives import GraspCommand, InfeasibleCommand, RemoveCommand
 from perception.grasp_types import Grasp
@@ -91,7 +91,7 @@ def test_threshold_env_explains_each_step():
 
 
 def test_no_nbv_gives_up_when_nothing_is_graspable():
-    from agents.wrappers import ThresholdEnv
+    from agents.thresholds.wrappers import ThresholdEnv
     from envs.mechanical_search_env import MechanicalSearchEnv
 
     env = ThresholdEnv(MechanicalSearchEnv(num_objects=3, image_size=(320, 240)), use_nbv=False)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import safetensors.torch
 
-from agents.checkpoint import CONFIG, OPTIMIZER, WEIGHTS, load_checkpoint
+from agents.common.checkpoint import CONFIG, OPTIMIZER, WEIGHTS, load_checkpoint
 from agents.registry import UnknownAgentError
-from agents.training import TRAINABLE, TrainingError, latest_checkpoint, train
+from agents.runners.training import TRAINABLE, TrainingError, latest_checkpoint, train
 from xpgrl_cli.app import main
 
 TINY = dict(num_objects=(3,), n_envs=1, checkpoint_every=64, env_options={"image_size": (160, 120)})
@@ -57,8 +57,8 @@ def test_resume_continues_from_the_checkpoint(run):
 
 
 def test_final_reloads_and_predicts_identically(run):
-    from agents.wrappers import ThresholdEnv
-    from agents.xpgrl import XPGRLAgent
+    from agents.thresholds.wrappers import ThresholdEnv
+    from agents.thresholds.xpgrl import XPGRLAgent
     from envs.mechanical_search_env import MechanicalSearchEnv
 
     out, _, second = run

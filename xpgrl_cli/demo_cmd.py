@@ -39,8 +39,8 @@ def demo(
     size = parse_image_size(image_size)
     options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen)
     writable_dir(out)
-    from agents.demo import record_demo
-    from agents.evaluation import EvaluationError
+    from agents.runners.demo import record_demo
+    from agents.runners.evaluation import EvaluationError
 
     try:
         with staged_output(out) as scratch:

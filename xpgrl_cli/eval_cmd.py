@@ -94,7 +94,7 @@ def eval_command(
     from rich.console import Console
     from rich.table import Table
 
-    from agents.evaluation import EvaluationError, evaluate
+    from agents.runners.evaluation import EvaluationError, evaluate
     from reports.records import RecordsError
 
     try:

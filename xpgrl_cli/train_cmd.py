@@ -11,7 +11,7 @@ import typer
 from xpgrl_cli.bench_cmd import parse_counts
 from xpgrl_cli.options import writable_dir
 
-TRAINABLE = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")  # mirrors agents.training.TRAINABLE without importing torch
+TRAINABLE = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")  # mirrors agents.runners.training.TRAINABLE without importing torch
 
 
 def train(
@@ -46,9 +46,9 @@ def train(
                           "--objects", ",".join(map(str, counts)), "--checkpoint-every", str(checkpoint_every),
                           *(["--envs", str(envs)] if envs is not None else [])])
 
-    from agents.checkpoint import CheckpointError
-    from agents.training import TrainingError
-    from agents.training import train as run_training
+    from agents.common.checkpoint import CheckpointError
+    from agents.runners.training import TrainingError
+    from agents.runners.training import train as run_training
 
     try:
         result = run_training(agent, steps, seed, out, num_objects=counts, n_envs=envs,

@@ -35,7 +35,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from agents.networks import network_config, policy_kwargs
+from agents.common.networks import network_config, policy_kwargs
 
 FORMAT = "xpgrl-checkpoint"
 FORMAT_VERSION = 1

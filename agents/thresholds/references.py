@@ -8,7 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.wrappers import SkillEnv, ThresholdEnv
+from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
 
 
 class FixedThresholdAgent:

@@ -1,7 +1,7 @@
 """Agent-facing views of the shared env for priority-guided agents.
 
 Both wrappers observe what the paper's policy sees — the target mask and the object depth map, two
-uint8 channels — and turn an action into one primitive via `agents.priority`:
+uint8 channels — and turn an action into one primitive via `agents.thresholds.priority`:
 `ThresholdEnv` takes (tau1, tau2) and runs Algorithm 1; `SkillEnv` takes the primitive itself.
 Each step's explanation is `info["decision"]`.
 """
@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.priority import SKILLS, Branch, Decision, PriorityPerception, choose_branch, is_manipulation, plan
+from agents.thresholds.priority import SKILLS, Branch, Decision, PriorityPerception, choose_branch, is_manipulation, plan
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, RemoveCommand
 from perception.odm import policy_observation
 

@@ -16,7 +16,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from agents.evaluation import Row, build_agent, options_id, run_episode, weights_id
+from agents.runners.evaluation import Row, build_agent, options_id, run_episode, weights_id
 
 PANEL_SIZE = (320, 240)
 """(width, height) of each of the two pictures: a 10-step GIF stays around 1-2 MB."""

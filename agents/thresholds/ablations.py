@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from functools import partial
 
-from agents.wrappers import SkillEnv, ThresholdEnv
-from agents.xpgrl import XPGRLAgent
+from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
+from agents.thresholds.xpgrl import XPGRLAgent
 
 
 class NoPriorityGuidanceAgent(XPGRLAgent):

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from agents.processes import SINGLE_THREADED, environment
+from agents.common.processes import SINGLE_THREADED, environment
 from agents.registry import agent_class, check_name, make_agent
 from reports.metrics import metrics
 from reports.records import EPISODE_COLUMNS, STEP_COLUMNS, append_rows, drop_unrecorded_steps, load_episodes, recorded_keys

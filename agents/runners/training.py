@@ -8,7 +8,7 @@ A run folder holds:
 - `config.json`: the resolved run config; `command.txt`: each session's command line;
   `provenance.json`: commit, seed, steps, library versions, wall time;
 - `logs/from_XXXXXX/`: SB3's CSV and TensorBoard logs of the session that started at that step;
-- `checkpoints/step_XXXXXX/`: periodic checkpoints (`agents.checkpoint` format; the latest also holds
+- `checkpoints/step_XXXXXX/`: periodic checkpoints (`agents.common.checkpoint` format; the latest also holds
   Adam's state, older ones drop it to save space);
 - `final/`: the last policy without optimizer state: what gets shipped in `agents/checkpoints/<agent>/`.
 
@@ -45,9 +45,9 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from agents.checkpoint import CONFIG, OPTIMIZER, Normalization, PPOConfig, build_model, load_checkpoint, save_checkpoint
-from agents.networks import network_config
-from agents.processes import SINGLE_THREADED, environment
+from agents.common.checkpoint import CONFIG, OPTIMIZER, Normalization, PPOConfig, build_model, load_checkpoint, save_checkpoint
+from agents.common.networks import network_config
+from agents.common.processes import SINGLE_THREADED, environment
 
 TRAIN_SUITE_SEED = 1_000_000
 """Suite seed of the training scenes; evaluation suites use small seeds (0, 1, ...), never this one."""
@@ -82,7 +82,7 @@ class RunConfig:
     ppo: PPOConfig = PPOConfig()
     """PPO settings (the paper's)."""
     network: dict[str, Any] = field(default_factory=network_config)
-    """The network as plain data (`agents.networks.network_config`)."""
+    """The network as plain data (`agents.common.networks.network_config`)."""
 
     def as_json(self) -> dict[str, Any]:
         """Plain data, as config.json stores it (tuples become lists)."""
@@ -133,7 +133,7 @@ def train(agent_name: str, steps: int, seed: int, out_dir: Path, num_objects: Se
         changed = sorted(k for k in config.as_json() if previous.get(k) != config.as_json()[k])
         raise TrainingError(f"{out_dir / CONFIG} holds a different run ({', '.join(changed)} differ); "
                             f"use another --out or the same settings to resume")
-    command = command or f"agents.training.train({agent_name!r}, steps={steps}, seed={seed}, out_dir={str(out_dir)!r})"
+    command = command or f"agents.runners.training.train({agent_name!r}, steps={steps}, seed={seed}, out_dir={str(out_dir)!r})"
 
     created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)

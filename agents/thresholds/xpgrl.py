@@ -14,10 +14,10 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from agents.checkpoint import CONFIG, CheckpointError, load_checkpoint
-from agents.wrappers import ThresholdEnv
+from agents.common.checkpoint import CONFIG, CheckpointError, load_checkpoint
+from agents.thresholds.wrappers import ThresholdEnv
 
-SHIPPED_CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 """`<agent name>/` folders shipped inside the package (copies of a training run's `final/`)."""
 
 

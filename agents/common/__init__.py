@@ -1,0 +1,1 @@
+"""Shared parts of the learned agents: networks, checkpoint I/O, worker-process settings."""

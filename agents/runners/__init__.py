@@ -1,0 +1,1 @@
+"""Runners over any registered agent: evaluation sweeps, training, explained demos."""
