@@ -12,7 +12,6 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from agents.thresholds.ablations import NoNBVAgent, NoPriorityGuidanceAgent
 from agents.common.checkpoint import (
     CONFIG,
     NORMALIZATION,
@@ -29,6 +28,7 @@ from agents.common.checkpoint import (
     save_checkpoint,
 )
 from agents.common.networks import network_config
+from agents.thresholds.ablations import NoNBVAgent, NoPriorityGuidanceAgent
 from agents.thresholds.xpgrl import XPGRLAgent
 
 OBS = spaces.Box(0, 255, (2, 120, 160), np.uint8)

@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from agents.runners.evaluation import EvaluationError, evaluate, options_id, run_episode
 from agents.registry import make_agent
+from agents.runners.evaluation import EvaluationError, evaluate, options_id, run_episode
 from reports.records import (
     EPISODE_COLUMNS,
     KEY_COLUMNS,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from agents.registry import AGENTS, UnknownAgentError, check_name, make_agent
 from agents.thresholds.priority import Branch, Decision, PriorityPerception, choose_branch, plan
 from agents.thresholds.references import FixedThresholdAgent
-from agents.registry import AGENTS, UnknownAgentError, check_name, make_agent
 from envs.primitives import GraspCommand, InfeasibleCommand, RemoveCommand
 from perception.grasp_types import Grasp
 from perception.occlusion import GraspSummary
