@@ -7,6 +7,7 @@ the simulation is rebuilt from `resetSimulation`, so the same triple gives the s
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,16 @@ grasps need a few millimetres of slack each side): a sugar box lying flat is 89 
 the target, one standing on end can."""
 WORKSPACE_CENTRE = np.array([0.0, 0.0, 0.04])
 VIEW_TRIES = 8
+"""Random ring views tried for the first viewpoint before aiming one."""
+AIMED_TRIES = 24
+"""Views aimed from behind a neighbour of a candidate target tried before the pile is dropped again."""
+AIMED_ELEVATION_DEG = (30.0, 45.0)
+"""Elevation of an aimed view: lower than the ring's 40-60 degrees, so a low neighbour can stand in front."""
+VIEW_DISTANCE = (0.55, 0.65)
+"""Camera distance from what a first view looks at, in metres."""
+DROP_SPREADS = (0.17, 0.12, 0.08, 0.05, 0.03)
+"""Half-width of the drop area of each draw of the pile (m): the first draw uses the whole pile area;
+a pile that hides no candidate from any view is dropped again, denser."""
 
 
 @dataclass(frozen=True)
@@ -67,15 +78,36 @@ class SceneInfo:
 
 
 def build_scene(world: World, spec: SceneSpec, catalogue: dict[str, ObjectSpec]) -> SceneInfo:
-    """Clear `world` and build the scene `spec` in it; the hand ends at the first viewpoint."""
+    """Clear `world` and build the scene `spec` in it; the hand ends at the first viewpoint.
+
+    The target is occluded from the first view (less than `OCCLUDED_BELOW` of it visible) whenever
+    the catalogue allows: the first of `VIEW_TRIES` random ring views that hides a candidate target;
+    else a view aimed from behind one of its neighbours (`AIMED_TRIES`); else the pile is dropped
+    again, denser (`DROP_SPREADS`). Sparse piles (3-5 objects) rarely hide anything from a random view.
+    """
     spec.validate(catalogue)
     rng = np.random.default_rng([spec.suite_seed, spec.num_objects, spec.scene_index])
-    world.clear()
     names = _choose_names(rng, catalogue, spec)
+    for spread in DROP_SPREADS:
+        _drop_pile(world, catalogue, names, rng, spread)
+        candidates = _target_candidates(world, spec)
+        view, fractions, occluded = _first_view(world, rng, candidates)
+        if occluded:
+            break
+    # else nothing in this draw can be hidden: the view that hid a candidate most, on the densest pile.
+    world.look_from(view)
+    world.target_id = _choose_target(rng, candidates, fractions)
+    return SceneInfo(spec, tuple(world.objects.values()), world.target_id, view, fractions)
+
+
+def _drop_pile(world: World, catalogue: dict[str, ObjectSpec], names: list[str], rng: np.random.Generator,
+               spread: float) -> None:
+    """Empty the world, then drop `names` one by one within +-`spread` m of the middle and let them settle."""
+    world.clear()
     with world.sim.solver_iterations(SETTLING_SOLVER_ITERATIONS):
         # Drop the objects one by one over the middle of the workspace, each from a random orientation.
         for name in names:
-            xy = rng.uniform(-0.17, 0.17, size=2)
+            xy = rng.uniform(-spread, spread, size=2)
             world.add(catalogue[name], (xy[0], xy[1], 0.18), _random_quaternion(rng))
             world.sim.step(40)
         world.sim.settle(world.bodies(), speed_tol=0.02)
@@ -93,24 +125,59 @@ def build_scene(world: World, spec: SceneSpec, catalogue: dict[str, ObjectSpec])
                 world.sim.step(60)
             world.sim.settle(world.bodies(), speed_tol=0.02)
     world.sim.settle(world.bodies(), max_steps=120)  # at the motions' solver accuracy
-    # First viewpoint: on a ring around the workspace, looking at its middle; of a few drawn views,
-    # the first from which some candidate target is occluded (sparse scenes rarely hide anything).
-    candidates = _target_candidates(world, spec)
-    for _ in range(VIEW_TRIES):
-        view = _ring_view(rng)
+
+
+def _first_view(world: World, rng: np.random.Generator,
+                candidates: list[int]) -> tuple[np.ndarray, dict[int, float], bool]:
+    """The first view, every object's visible fraction from it, and whether it hides some candidate target.
+
+    Random ring views first (dense piles hide something from nearly any side), then views aimed from
+    behind a neighbour of a candidate, nearest neighbours first; the first that hides a candidate
+    wins, and if none does, the one that showed a candidate least.
+    """
+    best: tuple[float, np.ndarray, dict[int, float]] | None = None
+    for view in _candidate_views(world, rng, candidates):
         world.look_from(view)
         fractions = visible_fractions(world)
-        if any(fractions[i] < OCCLUDED_BELOW for i in candidates):
-            break
-    world.target_id = _choose_target(rng, candidates, fractions)
-    return SceneInfo(spec, tuple(world.objects.values()), world.target_id, view, fractions)
+        least = min(fractions[i] for i in candidates)
+        if least < OCCLUDED_BELOW:
+            return view, fractions, True
+        if best is None or least < best[0]:
+            best = (least, view, fractions)
+    return best[1], best[2], False
+
+
+def _candidate_views(world: World, rng: np.random.Generator, candidates: list[int]) -> Iterator[np.ndarray]:
+    """First views to try, drawn lazily (a scene's draws stop at the view that is taken)."""
+    for _ in range(VIEW_TRIES):
+        yield _ring_view(rng)
+    yield from _aimed_views(world, rng, candidates)[:AIMED_TRIES]
+
+
+def _aimed_views(world: World, rng: np.random.Generator, candidates: list[int]) -> list[np.ndarray]:
+    """Views of each candidate from behind each other object (eye beyond the neighbour, looking at the candidate).
+
+    Ordered by the candidate-neighbour distance (near neighbours hide most), ties by a random draw.
+    """
+    centres = {i: world.object_pose(i)[:3, 3] for i in world.objects}
+    pairs = [(float(np.linalg.norm((centres[o] - centres[c])[:2])), float(rng.uniform()), c, o)
+             for c in candidates for o in world.objects if o != c]
+    views = []
+    for horizontal, _, c, o in sorted(pairs):
+        direction = (centres[o] - centres[c])[:2] / max(horizontal, 1e-6)
+        elevation = np.radians(rng.uniform(*AIMED_ELEVATION_DEG))
+        distance = rng.uniform(*VIEW_DISTANCE)
+        eye = centres[c] + distance * np.array([np.cos(elevation) * direction[0],
+                                                np.cos(elevation) * direction[1], np.sin(elevation)])
+        views.append(look_at(eye, centres[c]))
+    return views
 
 
 def _ring_view(rng: np.random.Generator) -> np.ndarray:
     """A camera 0.55-0.65 m from the workspace centre, 40-60 degrees above the table, looking at it."""
     azimuth = rng.uniform(0.0, 2 * np.pi)
     elevation = np.radians(rng.uniform(40.0, 60.0))
-    distance = rng.uniform(0.55, 0.65)
+    distance = rng.uniform(*VIEW_DISTANCE)
     eye = WORKSPACE_CENTRE + distance * np.array([np.cos(elevation) * np.cos(azimuth),
                                                   np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
     return look_at(eye, WORKSPACE_CENTRE)

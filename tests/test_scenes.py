@@ -53,6 +53,27 @@ def test_target_is_occluded_from_the_first_view(world, catalogue):
     assert hidden == 4
 
 
+@pytest.mark.parametrize("num_objects", [3, 5])
+def test_sparse_piles_hide_the_target_too(world, catalogue, num_objects):
+    # Before aimed views and denser redraws, 41 % of 5-object targets were at least 90 % visible.
+    for scene in range(8):
+        info = build_scene(world, SceneSpec(num_objects, scene, 11), catalogue)
+        assert info.visible_fraction[info.target_id] < OCCLUDED_BELOW, f"scene {scene}"
+
+
+def test_an_aimed_view_looks_at_the_target_from_behind_a_neighbour(world, catalogue):
+    from envs.scenes import _aimed_views
+
+    world.add(catalogue["tomato_soup_can"], (0.0, 0.0, 0.06))
+    world.add(catalogue["cracker_box"], (0.12, 0.0, 0.11))
+    world.sim.settle(world.bodies())
+    view = _aimed_views(world, np.random.default_rng(0), [1])[0]
+    eye, axis = view[:3, 3], view[:3, 2]
+    assert eye[0] > 0.3 and abs(eye[1]) < 0.005  # beyond the box, on the line through both objects
+    to_target = world.object_pose(1)[:3, 3] - eye
+    assert np.allclose(axis, to_target / np.linalg.norm(to_target))
+
+
 def test_named_target(world, catalogue):
     info = build_scene(world, SceneSpec(6, 1, 0, target="banana"), catalogue)
     assert info.target_name == "banana"
