@@ -1,0 +1,191 @@
+"""Self-supervised grasp outcomes in episode-like states: the training data of the learned grasp scorer.
+
+Each scene of a training suite is played for a few states the way episodes unfold: the first view,
+then after an occluder was removed (or a grasp on it failed and disturbed the pile) and after the
+camera moved to look at the target from elsewhere. In every state a handful of the detector's
+candidates is executed from the same saved physics state (`saveState`/`restoreState`): the target's
+best and another of its candidates, the best of random other objects, and a random lower-ranked
+candidate, so the data hold the failures that happen in episodes (slivers of half-hidden objects,
+leaning boxes, crowded targets), not only first views. Each attempt is stored with the scorer's
+inputs (`perception.grasp_patches`) and its outcome: did that object end up lifted 15 cm?
+
+One compressed shard per scene, written whole (temporary file, then renamed), so a killed
+collection resumes where it stopped and never leaves half a shard.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from envs.objects import ObjectSpec, builtin_catalogue
+from envs.primitives import MoveCameraCommand, RemoveCommand, attempt_grasp, execute
+from envs.scenes import SceneSpec, build_scene
+from envs.world import World
+from perception.frame import look_at
+from perception.grasp_patches import grasp_patches
+from perception.grasp_types import Grasp
+from perception.grasps import GraspDetector
+
+GRASP_DATA_SUITE_SEED = 1_000_000
+"""The training suite (`agents.runners.training.TRAIN_SUITE_SEED`): the scorer learns on scenes no evaluation uses."""
+GRASP_DATA_COUNTS = (3, 5, 10, 15, 20)
+
+
+@dataclass(frozen=True)
+class CollectionPlan:
+    """How many states and attempts per scene."""
+
+    states: int = 4
+    """States played per scene (first view, then after each transition)."""
+    per_state: int = 6
+    """Candidates executed per state."""
+    remove_probability: float = 0.7
+    """Chance that a state ends with an attempted removal of a non-target object (else only the camera moves)."""
+
+
+def shard_name(num_objects: int, scene: int) -> str:
+    return f"n{num_objects:02d}_s{scene:05d}.npz"
+
+
+def collect(out: Path, scenes: int, counts: tuple[int, ...] = GRASP_DATA_COUNTS,
+            suite_seed: int = GRASP_DATA_SUITE_SEED, plan: CollectionPlan = CollectionPlan(),
+            catalogue: dict[str, ObjectSpec] | None = None,
+            on_scene: Callable[[int], None] | None = None) -> int:
+    """Write one shard per (count, scene) missing under `out/shards`; returns the attempts written.
+
+    `on_scene(attempts)` is called after every scene, recorded or skipped (for progress bars).
+    """
+    shards = out / "shards"
+    shards.mkdir(parents=True, exist_ok=True)
+    catalogue = catalogue or builtin_catalogue()
+    detector = GraspDetector()
+    world = World()
+    written = 0
+    try:
+        for scene in range(scenes):
+            for n in counts:
+                path = shards / shard_name(n, scene)
+                if path.exists():
+                    if on_scene:
+                        on_scene(0)
+                    continue
+                rows = list(_scene_attempts(world, catalogue, detector, n, scene, suite_seed, plan))
+                _write_shard(path, rows, n, scene, suite_seed)
+                written += len(rows)
+                if on_scene:
+                    on_scene(len(rows))
+    finally:
+        world.close()
+    return written
+
+
+def _scene_attempts(world: World, catalogue: dict[str, ObjectSpec], detector: GraspDetector, n: int, scene: int,
+                    suite_seed: int, plan: CollectionPlan) -> Iterator[dict]:
+    """Attempts (inputs and outcome) over the states of one scene."""
+    rng = np.random.default_rng([suite_seed, n, scene, 31])
+    build_scene(world, SceneSpec(n, scene, suite_seed), catalogue)
+    for state_index in range(plan.states):
+        if world.target_id not in world.objects:
+            return
+        frame = world.observe()
+        grasps = detector.detect(frame)
+        chosen = _choose_attempts(rng, grasps, world.target_id, plan.per_state)
+        if not chosen:
+            _move_camera(world, rng)
+            continue
+        images, scalars = grasp_patches(frame, [g for g, _ in chosen])
+        state = world.sim.client.saveState()
+        outcomes = []
+        for grasp, rank in chosen:
+            world.sim.client.restoreState(state)
+            lifted, reason = attempt_grasp(world, grasp.pose, grasp.width)
+            outcomes.append(lifted == grasp.object_id)
+            yield {"image": images[len(outcomes) - 1], "scalars": scalars[len(outcomes) - 1],
+                   "lifted": lifted == grasp.object_id, "reason": reason, "state": state_index,
+                   "object_id": grasp.object_id, "is_target": grasp.object_id == world.target_id,
+                   "analytic_score": grasp.score, "rank": rank}
+        world.sim.client.restoreState(state)
+        world.sim.client.removeState(state)
+        world.look_from(world.view_pose)
+        # Move on as an episode would: try to remove an occluder (which may fail and disturb the pile),
+        # and look again from elsewhere.
+        others = [g for g, _ in chosen if g.object_id != world.target_id]
+        if others and rng.uniform() < plan.remove_probability:
+            grasp = others[int(rng.integers(len(others)))]
+            execute(world, RemoveCommand(grasp.object_id, grasp.pose, grasp.width))
+        if rng.uniform() < 0.5 or not others:
+            _move_camera(world, rng)
+
+
+def _choose_attempts(rng: np.random.Generator, grasps: list[Grasp], target_id: int,
+                     limit: int) -> list[tuple[Grasp, int]]:
+    """(grasp, rank within its object) to execute: target first, then other objects' best, then a lower-ranked one."""
+    by_object: dict[int, list[Grasp]] = {}
+    for grasp in grasps:  # best first
+        by_object.setdefault(grasp.object_id, []).append(grasp)
+    chosen: list[tuple[Grasp, int]] = []
+    target = by_object.get(target_id, [])
+    if target:
+        chosen.append((target[0], 0))
+        if len(target) > 1:
+            k = int(rng.integers(1, len(target)))
+            chosen.append((target[k], k))
+    others = [i for i in by_object if i != target_id]
+    for i in rng.permutation(others)[:max(0, limit - len(chosen) - 1)]:
+        chosen.append((by_object[int(i)][0], 0))
+    deeper = [(g, k) for i, gs in by_object.items() for k, g in enumerate(gs) if k > 0 and i != target_id]
+    if deeper and len(chosen) < limit:
+        chosen.append(deeper[int(rng.integers(len(deeper)))])
+    return chosen[:limit]
+
+
+def _move_camera(world: World, rng: np.random.Generator) -> None:
+    """Look at the target (or the workspace middle, if it is gone) from a random side, as a camera move would."""
+    centre = world.object_pose(world.target_id)[:3, 3] if world.target_id in world.objects else np.zeros(3)
+    azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(35.0, 75.0))
+    eye = centre + rng.uniform(0.45, 0.65) * np.array([np.cos(elevation) * np.cos(azimuth),
+                                                       np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    execute(world, MoveCameraCommand(look_at(eye, centre)))
+
+
+def _write_shard(path: Path, rows: list[dict], n: int, scene: int, suite_seed: int) -> None:
+    """All of a scene's attempts in one .npz (plain arrays: loading needs no pickle), written whole."""
+    from perception.grasp_patches import PATCH_CHANNELS, PATCH_SIZE, SCALARS
+
+    def column(key: str, dtype: type) -> np.ndarray:
+        return np.asarray([r[key] for r in rows], dtype=dtype)
+
+    empty_image = np.zeros((0, len(PATCH_CHANNELS), PATCH_SIZE, PATCH_SIZE), dtype=np.float16)
+    arrays = {
+        "image": np.stack([r["image"] for r in rows]).astype(np.float16) if rows else empty_image,
+        "scalars": np.stack([r["scalars"] for r in rows]).astype(np.float32) if rows else np.zeros((0, len(SCALARS))),
+        "lifted": column("lifted", bool), "reason": column("reason", "<U24"), "state": column("state", np.int16),
+        "object_id": column("object_id", np.int16), "is_target": column("is_target", bool),
+        "analytic_score": column("analytic_score", np.float32), "rank": column("rank", np.int16),
+        "objects": np.full(len(rows), n, dtype=np.int16), "scene": np.full(len(rows), scene, dtype=np.int32),
+        "suite_seed": np.full(len(rows), suite_seed, dtype=np.int64),
+    }
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def load_shards(folder: Path) -> dict[str, np.ndarray]:
+    """Every shard under `folder/shards` concatenated, in name order (no pickle)."""
+    paths = sorted((folder / "shards").glob("n*_s*.npz"))
+    paths = [p for p in paths if not p.name.endswith(".tmp.npz")]
+    if not paths:
+        raise FileNotFoundError(f"no grasp-data shards under {folder / 'shards'}")
+    parts = []
+    for p in paths:
+        try:
+            with np.load(p, allow_pickle=False) as data:
+                parts.append({k: data[k] for k in data.files})
+        except (OSError, ValueError) as err:
+            raise ValueError(f"{p}: not a readable grasp-data shard ({err})") from None
+    return {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
