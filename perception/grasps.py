@@ -18,13 +18,19 @@ object extends from its first surface along the approach to whatever lies ahead 
 from __future__ import annotations
 
 from collections.abc import Collection
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from perception.frame import BACKGROUND_ID, Frame
 from perception.grasp_types import PANDA_HAND, PREGRASP_DISTANCE, Grasp, GripperGeometry
+
+if TYPE_CHECKING:
+    from perception.grasp_model import LearnedGraspScorer
 
 FEATURES: tuple[str, ...] = ("antipodal", "width_margin", "pad_overlap", "clearance", "verticality",
                              "visible_support", "height", "burden")
@@ -142,6 +148,9 @@ class GraspDetector:
     """An object resting on another stands this much higher over its footprint."""
     score_model: ScoreModel = DEFAULT_SCORE_MODEL
     """Feature weights (refittable)."""
+    scorer: str = "analytic"
+    """"analytic" (`score_model` over the features), "learned" (the shipped `perception.grasp_model`,
+    which re-scores the same candidates from their grasp-frame patches) or a fitted model's folder."""
 
     def detect(self, frame: Frame, gripper: GripperGeometry = PANDA_HAND,
                only: Collection[int] | None = None) -> list[Grasp]:
@@ -179,6 +188,10 @@ class GraspDetector:
                                      burden=burden.get(label, 0.0))
             found, blockers[label] = self._object_grasps(context, gripper)
             grasps.extend(found)
+        if self.scorer != "analytic" and grasps:
+            scores = learned_scorer(self.scorer).score(frame, grasps)
+            grasps = [replace(g, score=float(s), details={**g.details, "analytic_score": g.score})
+                      for g, s in zip(grasps, scores)]
         grasps.sort(key=lambda g: g.score, reverse=True)
         return grasps, blockers
 
@@ -379,6 +392,14 @@ class GraspDetector:
                                 np.full(n, obj.visible_support),
                                 np.full(n, np.clip(top / self.height_scale, 0, 1)),
                                 np.full(n, obj.burden)])
+
+
+@lru_cache(maxsize=4)
+def learned_scorer(which: str) -> LearnedGraspScorer:
+    """The learned scorer "learned" (shipped) or at a folder, loaded once per process (imports torch)."""
+    from perception.grasp_model import SHIPPED_MODEL, load_scorer
+
+    return load_scorer(SHIPPED_MODEL if which == "learned" else Path(which))
 
 
 def detect_grasps(frame: Frame, gripper: GripperGeometry = PANDA_HAND,

@@ -44,6 +44,13 @@ def reliability(scores: np.ndarray, labels: np.ndarray, bins: int = 10) -> pd.Da
     return pd.DataFrame(rows)
 
 
+def expected_calibration_error(scores: np.ndarray, labels: np.ndarray, bins: int = 10) -> float:
+    """Attempt-weighted mean |mean score - success rate| over equal-width score bins (`reliability`)."""
+    table = reliability(scores, labels, bins)
+    filled = table[table.n > 0]
+    return float((filled.n * (filled.mean_score - filled.success_rate).abs()).sum() / max(int(filled.n.sum()), 1))
+
+
 def plot_reliability(table: pd.DataFrame, path: Path, title: str) -> None:
     """Binned score vs success rate, the diagonal for reference, bar widths showing counts."""
     import matplotlib

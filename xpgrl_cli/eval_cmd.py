@@ -11,7 +11,7 @@ from xpgrl_cli.bench_cmd import parse_counts
 from xpgrl_cli.options import writable_dir
 
 THRESHOLD_AGENTS = ("fixed-threshold",)
-"""Agents whose constant thresholds --tau1/--tau2/--tau2-unseen set."""
+"""Agents whose constant thresholds --tau1/--tau2/--tau2-unseen and grasp scorer --scorer set."""
 
 
 def parse_image_size(text: str) -> tuple[int, int]:
@@ -26,7 +26,7 @@ def parse_image_size(text: str) -> tuple[int, int]:
 
 
 def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2: float | None,
-                  tau2_unseen: float | None = None) -> dict[str, Any]:
+                  tau2_unseen: float | None = None, scorer: str | None = None) -> dict[str, Any]:
     """The agent's constructor options from the command line; a one-line error for a bad combination."""
     from agents.registry import NEEDS_CHECKPOINT, UnknownAgentError, check_name, is_available, status, train_hint
 
@@ -50,6 +50,12 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
             flag = name.replace("_", "-")
             raise typer.BadParameter(f"--{flag} is for {', '.join(THRESHOLD_AGENTS)}, not {agent!r}")
         options[name] = value
+    if scorer is not None:
+        if agent not in THRESHOLD_AGENTS:
+            raise typer.BadParameter(f"--scorer is for {', '.join(THRESHOLD_AGENTS)}, not {agent!r}")
+        if scorer not in ("analytic", "learned") and not Path(scorer).is_dir():
+            raise typer.BadParameter(f"--scorer must be analytic, learned or a grasp-model folder, got {scorer!r}")
+        options["scorer"] = scorer
     return options
 
 
@@ -63,6 +69,8 @@ Tau2Option = Annotated[float | None, typer.Option(help="Occluder-removal thresho
 Tau2UnseenOption = Annotated[float | None, typer.Option(
     help="Occluder-removal threshold while the target is out of sight (fixed-threshold; default: --tau2).",
     min=0.0, max=1.0)]
+ScorerOption = Annotated[str | None, typer.Option(
+    help="Grasp scorer (fixed-threshold): analytic (default), learned (the shipped model) or a model folder.")]
 ImageSizeOption = Annotated[str, typer.Option(help="Eye-in-hand camera WIDTHxHEIGHT (smaller is faster; "
                                                    "the paper's is 640x480).")]
 
@@ -79,6 +87,7 @@ def eval_command(
     tau1: Tau1Option = None,
     tau2: Tau2Option = None,
     tau2_unseen: Tau2UnseenOption = None,
+    scorer: ScorerOption = None,
     image_size: ImageSizeOption = "640x480",
     progress: Annotated[bool, typer.Option(help="Show a progress bar on stderr.")] = True,
 ) -> None:
@@ -89,7 +98,7 @@ def eval_command(
     """
     counts = parse_counts(objects)
     size = parse_image_size(image_size)
-    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen)
+    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, scorer)
     writable_dir(out)
     from rich.console import Console
     from rich.table import Table

@@ -34,3 +34,58 @@ def collect(
         attempts = run_collection(out, scenes, counts, GRASP_DATA_SUITE_SEED,
                                   on_scene=lambda _: progress.advance(task))
     typer.echo(f"wrote {attempts} attempts to {out / 'shards'} ({total} scenes of suite {GRASP_DATA_SUITE_SEED})")
+
+
+@app.command("fit")
+def fit(
+    data: Annotated[Path, typer.Option(help="Data folder written by `xpgrl grasp-model collect`.")] = Path("runs/grasp-data"),
+    out: Annotated[Path, typer.Option(help="Model folder (weights, config, provenance, held-out figures).")] =
+        Path("runs/grasp-model"),
+    seed: Annotated[int, typer.Option(help="Seed of the initial weights and the batch order.", min=0)] = 0,
+) -> None:
+    """Fit the learned scorer; report AUROC, ECE and Brier on held-out scenes beside the analytic scorer's."""
+    writable_dir(out)
+    import shlex
+    import time
+
+    from agents.runners.training import git_commit, library_versions
+    from envs.grasp_data import load_shards
+    from perception.grasp_model_fit import FitSettings, fit_scorer, split_masks
+    from reports.calibration import auroc, brier, expected_calibration_error, plot_reliability, reliability
+    from xpgrl_cli.options import staged_output
+
+    try:
+        arrays = load_shards(data)
+    except (FileNotFoundError, ValueError) as error:
+        raise typer.BadParameter(str(error)) from None
+    start = time.perf_counter()
+    try:
+        scorer, log = fit_scorer(arrays, seed, FitSettings())
+    except ValueError as error:
+        raise typer.BadParameter(str(error)) from None
+    held = split_masks(arrays["scene"], arrays["objects"])["held_out"]
+    learned = scorer.probabilities(arrays["image"][held].astype("float32"), arrays["scalars"][held])
+    labels, analytic = arrays["lifted"][held], arrays["analytic_score"][held]
+    figures = {}
+    for kind, mask in (("all", slice(None)), ("target", arrays["is_target"][held]), ("other", ~arrays["is_target"][held])):
+        for name, scores in (("learned", learned), ("analytic", analytic)):
+            figures[f"{kind}_{name}"] = {"n": int(labels[mask].size), "auroc": round(auroc(scores[mask], labels[mask]), 4),
+                                         "ece": round(expected_calibration_error(scores[mask], labels[mask]), 4),
+                                         "brier": round(brier(scores[mask], labels[mask]), 4)}
+    provenance = {"command": shlex.join(["xpgrl", "grasp-model", "fit", "--data", str(data), "--out", str(out),
+                                         "--seed", str(seed)]),
+                  "seed": seed, "attempts": int(arrays["lifted"].size), "lift_rate": round(float(arrays["lifted"].mean()), 4),
+                  "scenes": int(len({(int(n), int(s)) for n, s in zip(arrays["objects"], arrays["scene"])})),
+                  "suite_seeds": sorted({int(s) for s in arrays["suite_seed"]}), **log,
+                  "held_out": figures, "commit": git_commit(), "versions": library_versions(),
+                  "wall_time_s": round(time.perf_counter() - start, 1)}
+    with staged_output(out) as scratch:
+        scorer.save(scratch, provenance)
+        plot_reliability(reliability(learned, labels), scratch / "reliability.png",
+                         f"held-out attempts ({labels.size}): AUROC {figures['all_learned']['auroc']:.3f}, "
+                         f"ECE {figures['all_learned']['ece']:.3f}")
+    for kind in ("all", "target", "other"):
+        a, b = figures[f"{kind}_learned"], figures[f"{kind}_analytic"]
+        typer.echo(f"held-out {kind:>6} ({a['n']} attempts): AUROC learned {a['auroc']:.3f} / analytic {b['auroc']:.3f}; "
+                   f"ECE {a['ece']:.3f} / {b['ece']:.3f}")
+    typer.echo(f"wrote the model to {out} ({provenance['attempts']} attempts, best epoch {log['best_epoch']})")

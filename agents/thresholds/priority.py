@@ -86,7 +86,7 @@ class PriorityPerception:
     max_failures_per_object: int = 2
 
     def __init__(self, use_nbv: bool = True, nbv_render_size: tuple[int, int] = (160, 120),
-                 tsdf_stride: int = 2) -> None:
+                 tsdf_stride: int = 2, scorer: str = "analytic") -> None:
         self.use_nbv = use_nbv
         self.nbv_render_size = nbv_render_size
         # Fuse every n-th pixel: at 640x480 and 0.6 m a pixel is ~1 mm, five times finer than a voxel.
@@ -94,7 +94,7 @@ class PriorityPerception:
         self.tsdf: TargetTSDF | None = None
         self.frame: Frame | None = None
         self.summary: GraspSummary | None = None
-        self.detector = GraspDetector()
+        self.detector = GraspDetector(scorer=scorer)
         self.failed_grasps: list[tuple[int, np.ndarray]] = []
         """(object id, grasp pose) of grasps that failed in the scene as it still stands."""
 

@@ -22,16 +22,17 @@ class FixedThresholdAgent:
     name = "fixed-threshold"
 
     def __init__(self, tau1: float = 0.5, tau2: float = 0.5, tau2_unseen: float | None = None,
-                 checkpoint: Path | None = None, seed: int = 0) -> None:
+                 scorer: str = "analytic", checkpoint: Path | None = None, seed: int = 0) -> None:
         tau2_unseen = tau2 if tau2_unseen is None else tau2_unseen
         if not all(0.0 <= tau <= 1.0 for tau in (tau1, tau2, tau2_unseen)):
             raise ValueError(f"thresholds must lie in [0, 1], got tau1={tau1}, tau2={tau2}, tau2_unseen={tau2_unseen}")
         self.tau1, self.tau2, self.tau2_unseen = tau1, tau2, tau2_unseen
+        self.scorer = scorer
         self._action = np.array([2 * tau1 - 1, 2 * tau2 - 1], dtype=np.float32)
         self._unseen_action = np.array([2 * tau1 - 1, 2 * tau2_unseen - 1], dtype=np.float32)
 
     def wrap(self, env: gym.Env) -> gym.Env:
-        return ThresholdEnv(env)
+        return ThresholdEnv(env, scorer=self.scorer)
 
     def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:

@@ -29,10 +29,11 @@ class _PriorityEnv(gym.Wrapper):
     Subclasses set `action_space` and `decide(action) -> Decision`.
     """
 
-    def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE) -> None:
+    def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
+                 scorer: str = "analytic") -> None:
         super().__init__(env)
         self.image_size = image_size
-        self.perception = PriorityPerception(use_nbv=use_nbv)
+        self.perception = PriorityPerception(use_nbv=use_nbv, scorer=scorer)
         width, height = image_size
         self.observation_space = spaces.Box(0, 255, (2, height, width), np.uint8)
 
