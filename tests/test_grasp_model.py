@@ -133,3 +133,18 @@ def test_the_detector_rescoring_keeps_candidates_and_records_the_analytic_score(
     assert len(learned) == len(analytic)
     assert sorted(g.details["analytic_score"] for g in learned) == sorted(g.score for g in analytic)
     assert [g.score for g in learned] == sorted((g.score for g in learned), reverse=True)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["eval", "--agent", "random", "--scorer", "learned"], "--scorer is for fixed-threshold"),
+    (["eval", "--agent", "fixed-threshold", "--scorer", "no/such/model"], "--scorer must be analytic, learned or"),
+    (["grasp-model", "fit", "--data", "no/such/data"], "no grasp-data shards"),
+])
+def test_scorer_options_refuse_bad_input_in_one_line(tmp_path, capsys, argv, message):
+    from xpgrl_cli.app import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()

@@ -80,8 +80,9 @@ class ThresholdEnv(_PriorityEnv):
     episode ends as a failure.
     """
 
-    def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE) -> None:
-        super().__init__(env, use_nbv, image_size)
+    def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
+                 scorer: str = "analytic") -> None:
+        super().__init__(env, use_nbv, image_size, scorer)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
     def decide(self, action: Any) -> Decision:
@@ -107,8 +108,9 @@ class ThresholdEnv(_PriorityEnv):
 class SkillEnv(_PriorityEnv):
     """The No-Priority-Guidance action: 0 grasp the target, 1 remove an occluder, 2 next-best view."""
 
-    def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE) -> None:
-        super().__init__(env, use_nbv, image_size)
+    def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
+                 scorer: str = "analytic") -> None:
+        super().__init__(env, use_nbv, image_size, scorer)
         self.action_space = spaces.Discrete(len(SKILLS))
 
     def decide(self, action: Any) -> Decision:
