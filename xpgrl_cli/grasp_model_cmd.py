@@ -89,3 +89,41 @@ def fit(
         typer.echo(f"held-out {kind:>6} ({a['n']} attempts): AUROC learned {a['auroc']:.3f} / analytic {b['auroc']:.3f}; "
                    f"ECE {a['ece']:.3f} / {b['ece']:.3f}")
     typer.echo(f"wrote the model to {out} ({provenance['attempts']} attempts, best epoch {log['best_epoch']})")
+
+
+@app.command("judge")
+def judge(
+    records: Annotated[list[Path], typer.Option("--records", help="Eval folders whose steps.csv to read (repeatable).")],
+    out: Annotated[Path, typer.Option(help="Folder for grasp_scores.csv and one reliability plot per kind.")] =
+        Path("runs/grasp-judge"),
+) -> None:
+    """AUROC, calibration error and Brier of the scores agents acted on, against what their grasps lifted."""
+    writable_dir(out)
+    import pandas as pd
+
+    from reports.calibration import plot_reliability, reliability
+    from reports.grasp_outcomes import executed_grasps, score_figures
+    from reports.records import RecordsError, load_steps
+    from xpgrl_cli.options import staged_output
+
+    frames = []
+    for folder in records:
+        path = folder / "steps.csv"
+        if not path.is_file():
+            raise typer.BadParameter(f"{path} does not exist")
+        try:
+            frames.append(executed_grasps(load_steps(path)))
+        except RecordsError as error:
+            raise typer.BadParameter(str(error)) from None
+    grasps = pd.concat(frames, ignore_index=True)
+    if grasps.empty:
+        raise typer.BadParameter("the records hold no executed grasp or removal")
+    table = score_figures(grasps)
+    with staged_output(out) as scratch:
+        table.to_csv(scratch / "grasp_scores.csv", index=False)
+        for kind, group in grasps.groupby("kind"):
+            plot_reliability(reliability(group.score, group.lifted_it), scratch / f"reliability_{kind.replace(' ', '_')}.png",
+                             f"{len(group)} executed {kind}s: AUROC {table.set_index('kind').auroc[kind]:.3f}")
+    for row in table.itertuples():
+        typer.echo(f"{row.kind:>12}: {row.grasps} executed, {100 * row.lift_rate:.0f}% lifted, AUROC {row.auroc:.3f}, "
+                   f"ECE {row.ece:.3f}, Brier {row.brier:.3f}")
