@@ -1,0 +1,49 @@
+"""The grid search of constant thresholds for `fixed-threshold`: one records folder per (tau1, tau2).
+
+The winner is the setting with the highest mean `efficiency_at_limit` over the object counts (every
+failure counted at the motion limit, so a setting cannot win by failing fast), ties broken by mean
+success rate. Its thresholds become `FixedThresholdAgent`'s defaults: what "XPG-RL beats
+fixed-threshold" is measured against.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from reports.metrics import metrics
+from reports.records import load_episodes
+
+
+def setting_folder(out: Path, tau1: float, tau2: float) -> Path:
+    return out / f"tau1={tau1:g}_tau2={tau2:g}"
+
+
+def grid_table(settings: dict[tuple[float, float], pd.DataFrame]) -> pd.DataFrame:
+    """Per (tau1, tau2): per-count efficiency at the limit and success, their means, ranked best first."""
+    rows = []
+    for (tau1, tau2), episodes in settings.items():
+        per_count = metrics(episodes, by=("objects",))
+        row: dict[str, float] = {"tau1": tau1, "tau2": tau2, "episodes": int(per_count.episodes.sum())}
+        for r in per_count.itertuples():
+            row[f"success_{r.objects}"] = r.success_rate
+            row[f"eff_limit_{r.objects}"] = r.efficiency_at_limit
+        row["mean_success"] = float(per_count.success_rate.mean())
+        row["mean_efficiency"] = float(per_count.efficiency.mean())
+        row["mean_efficiency_at_limit"] = float(per_count.efficiency_at_limit.mean())
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    return table.sort_values(["mean_efficiency_at_limit", "mean_success"], ascending=False, kind="stable").reset_index(drop=True)
+
+
+def load_grid(out: Path, tau1s: list[float], tau2s: list[float]) -> dict[tuple[float, float], pd.DataFrame]:
+    """The episodes of every setting of the grid under `out` (FileNotFoundError naming a missing one)."""
+    settings = {}
+    for tau1 in tau1s:
+        for tau2 in tau2s:
+            path = setting_folder(out, tau1, tau2) / "episodes.csv"
+            if not path.is_file():
+                raise FileNotFoundError(f"{path} is missing: run the grid search first")
+            settings[(tau1, tau2)] = load_episodes(path)
+    return settings
