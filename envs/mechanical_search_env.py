@@ -24,8 +24,9 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.objects import ObjectSpec, builtin_catalogue, load_objects_dir
+from envs.presets import build_scene_or_preset
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, MotionResult, MoveCameraCommand, PushCommand, execute
-from envs.scenes import MAX_OBJECTS, WORKSPACE_CENTRE, SceneInfo, SceneSpec, build_scene
+from envs.scenes import MAX_OBJECTS, WORKSPACE_CENTRE, SceneInfo, SceneSpec
 from envs.simulation import WORKSPACE_HALF_EXTENT
 from envs.world import World
 from perception.frame import REALSENSE_D435, CameraIntrinsics, Frame, look_at
@@ -73,13 +74,16 @@ class MechanicalSearchEnv(gym.Env):
 
     # Gymnasium API.
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Build a scene: `options` may fix `scene_index` and `num_objects`; otherwise both are drawn."""
+        """Build a scene: `options` may fix `scene_index` and `num_objects`; otherwise both are drawn.
+
+        A preset's suite seed (`envs.presets.PRESET_SUITE_SEEDS`) builds repeat `scene_index` of that preset.
+        """
         super().reset(seed=seed)
         options = options or {}
         num_objects = int(options.get("num_objects", self.object_counts[self.np_random.integers(len(self.object_counts))]))
         scene_index = int(options.get("scene_index", self.np_random.integers(0, 2**31 - 1)))
-        self.scene = build_scene(self.world, SceneSpec(num_objects, scene_index, self.suite_seed, self.target),
-                                 self.catalogue)
+        self.scene = build_scene_or_preset(self.world, SceneSpec(num_objects, scene_index, self.suite_seed, self.target),
+                                           self.catalogue)
         self.motions = 0
         self._frame = self.world.observe()
         return self._observation(), self._info(None, "")

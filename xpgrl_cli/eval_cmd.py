@@ -53,6 +53,20 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
     return options
 
 
+def preset_suite(preset: str, objects: str, suite_seed: int, scenes: int | None) -> tuple[tuple[int, ...], int, int]:
+    """(object counts, suite seed, scenes) of a preset; --objects and --suite-seed may not contradict it."""
+    from envs.presets import PRESET_OBJECTS, PRESET_REPEATS, PRESET_SUITE_SEEDS, check_preset
+
+    try:
+        check_preset(preset)
+    except ValueError as error:
+        raise typer.BadParameter(str(error)) from None
+    if objects not in ("5,10,15,20", str(PRESET_OBJECTS)) or suite_seed != 0:
+        raise typer.BadParameter(f"--preset fixes the scene ({PRESET_OBJECTS} objects, suite seed "
+                                 f"{PRESET_SUITE_SEEDS[preset]}); leave out --objects and --suite-seed")
+    return (PRESET_OBJECTS,), PRESET_SUITE_SEEDS[preset], PRESET_REPEATS if scenes is None else scenes
+
+
 AgentOption = Annotated[str, typer.Option("--agent", help="Registered agent name (see `xpgrl agents`).")]
 CheckpointOption = Annotated[Path | None, typer.Option(help="Checkpoint folder of a learned agent.")]
 SuiteSeedOption = Annotated[int, typer.Option(help="Seed of the scene suite.", min=0)]
@@ -71,8 +85,12 @@ def eval_command(
     agent: AgentOption,
     checkpoint: CheckpointOption = None,
     objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = "5,10,15,20",
-    scenes: Annotated[int, typer.Option(help="Scenes per object count (indices 0..N-1).", min=1)] = 100,
+    scenes: Annotated[int | None, typer.Option(
+        help="Scenes per object count (indices 0..N-1); default 100, or a preset's 5 repeats.", min=1)] = None,
     suite_seed: SuiteSeedOption = 0,
+    preset: Annotated[str | None, typer.Option(
+        help="A scene preset of the paper's real-world study (paper-scene-1 .. paper-scene-4) instead of a "
+             "seeded suite: 9 objects, repeats 0..4, recorded under the preset's reserved suite seed.")] = None,
     workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available).",
                                                 min=1)] = None,
     out: Annotated[Path, typer.Option(help="Folder of episodes.csv and steps.csv (appended to).")] = Path("runs/eval"),
@@ -85,9 +103,13 @@ def eval_command(
     """Play every (object count, scene) pair, appending to OUT/episodes.csv and OUT/steps.csv.
 
     Episodes already in OUT (same agent, objects, scene, suite seed) are skipped: a sweep resumes.
+    --preset paper-scene-K plays that preset's repeats; its rows have objects 9 and the preset's suite seed.
     An OUT whose records of this agent and suite seed used other weights or options (--tau1, --tau2, ...) is refused.
     """
     counts = parse_counts(objects)
+    if preset is not None:
+        counts, suite_seed, scenes = preset_suite(preset, objects, suite_seed, scenes)
+    scenes = 100 if scenes is None else scenes
     size = parse_image_size(image_size)
     options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen)
     writable_dir(out)
@@ -103,7 +125,7 @@ def eval_command(
     except (RecordsError, EvaluationError) as error:
         raise typer.BadParameter(str(error)) from None
     view = Table("objects", "episodes", "success %", "mean motions", "efficiency", "eff., failures at limit",
-                 title=f"{agent}, suite seed {suite_seed}", caption="efficiency = success % / mean motions")
+                 title=f"{agent}, {preset or f'suite seed {suite_seed}'}", caption="efficiency = success % / mean motions")
     for row in table.itertuples(index=False):
         view.add_row(str(row.objects), str(row.episodes), f"{row.success_rate:.1f}", f"{row.mean_motions:.2f}",
                      f"{row.efficiency:.2f}", f"{row.efficiency_at_limit:.2f}")
