@@ -13,6 +13,11 @@ It makes quitting cheap: an agent that ends hopeless episodes after one or two m
 ablation, when neither score clears its threshold) lowers its mean motions by failing sooner.
 `efficiency_at_limit` counts every failure at the motion limit instead, so an early failure costs as
 much as a late one; report it beside `efficiency` whenever agents can end episodes early.
+
+The paper's "mean quantity of actions needed to achieve the task" also reads as the mean over
+successful episodes only (`mean_motions_success`); tables give it too. Relative efficiency divides a
+method's efficiency by the reference method's (`vpg`, Target-Oriented VPG) at the same object count.
+Uncertainty: a Wilson score interval for each success rate, a percentile bootstrap for each mean.
 """
 
 from __future__ import annotations
@@ -24,6 +29,11 @@ import pandas as pd
 
 MOTION_LIMIT = 10
 """The paper's motion budget (the env's default `max_motions`)."""
+REFERENCE = "vpg"
+"""The method relative efficiency is divided by (the paper's Target-Oriented VPG)."""
+Z_95 = 1.959963984540054
+"""The standard normal quantile of a two-sided 95 % interval."""
+BOOTSTRAP_RESAMPLES = 2000
 
 
 def efficiency(success: np.ndarray, motions: np.ndarray) -> np.ndarray:
@@ -38,13 +48,60 @@ def motions_at_limit(success: np.ndarray, motions: np.ndarray, limit: int = MOTI
 
 def metrics(episodes: pd.DataFrame, by: Sequence[str] = ("agent", "objects"),
             limit: int = MOTION_LIMIT) -> pd.DataFrame:
-    """Per group of `by`: episodes, success_rate (%), mean_motions, efficiency, efficiency_at_limit."""
+    """Per group of `by`: episodes, successes, success_rate (%), mean_motions, mean_motions_success (NaN
+    without a success), efficiency, efficiency_at_limit."""
     frame = episodes.assign(success=episodes.success.astype(float),
-                            motions_at_limit=motions_at_limit(episodes.success, episodes.motions, limit))
-    table = frame.groupby(list(by)).agg(episodes=("success", "size"), success_rate=("success", "mean"),
-                                        mean_motions=("motions", "mean"),
+                            motions_at_limit=motions_at_limit(episodes.success, episodes.motions, limit),
+                            motions_success=episodes.motions.where(episodes.success.astype(bool)))
+    table = frame.groupby(list(by)).agg(episodes=("success", "size"), successes=("success", "sum"),
+                                        success_rate=("success", "mean"), mean_motions=("motions", "mean"),
+                                        mean_motions_success=("motions_success", "mean"),
                                         mean_motions_at_limit=("motions_at_limit", "mean"))
+    table["successes"] = table.successes.astype(int)
     table["success_rate"] *= 100.0
     table["efficiency"] = table.success_rate / table.mean_motions
     table["efficiency_at_limit"] = table.success_rate / table.mean_motions_at_limit
     return table.drop(columns="mean_motions_at_limit").reset_index()
+
+
+def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval of a success rate, in % (NaN for n = 0)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return 100.0 * max(0.0, centre - half), 100.0 * min(1.0, centre + half)
+
+
+def bootstrap_interval(values: np.ndarray, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0,
+                       level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of `values` (seeded: the same values give the same interval)."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    means = values[rng.integers(0, values.size, size=(resamples, values.size))].mean(axis=1)
+    low, high = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return float(low), float(high)
+
+
+def cell_statistics(episodes: pd.DataFrame, by: Sequence[str], limit: int = MOTION_LIMIT) -> pd.DataFrame:
+    """`metrics` per group of `by`, with a Wilson interval of the success rate (success_low, success_high)
+    and a bootstrap interval of the mean motions (motions_low, motions_high)."""
+    table = metrics(episodes, by, limit)
+    bounds = [(*wilson_interval(int(group.success.sum()), len(group)), *bootstrap_interval(group.motions.to_numpy()))
+              for _, group in episodes.groupby(list(by))]  # the same groups in the same order as `metrics`
+    columns = ["success_low", "success_high", "motions_low", "motions_high"]
+    return pd.concat([table, pd.DataFrame(bounds, columns=columns, dtype=float)], axis=1)
+
+
+def relative_efficiency(table: pd.DataFrame, column: str = "efficiency", reference: str = REFERENCE,
+                        base: pd.DataFrame | None = None) -> pd.Series:
+    """Each row's `column` over the reference agent's at the same object count (NaN where it has none).
+
+    The reference rows come from `base` (default: `table` itself); both have `agent` and `objects` columns.
+    """
+    base = table if base is None else base
+    reference_values = base[base.agent == reference].set_index("objects")[column]
+    return table[column] / table.objects.map(reference_values)

@@ -159,16 +159,32 @@ def _read_raw(path: Path, columns: Sequence[str]) -> pd.DataFrame:
     return raw[list(columns)]
 
 
+class CellError(ValueError):
+    """A cell that does not parse as its column's kind; `position` is its index among the column's cells."""
+
+    def __init__(self, message: str, position: int) -> None:
+        super().__init__(message)
+        self.position = position
+
+
+def parse_column(cells: pd.Series, column: str) -> pd.Series:
+    """A records column's text cells, typed; CellError at the first cell that is not of the column's kind."""
+    kind = _KINDS[column]
+    try:
+        return _parse(cells, kind)
+    except (ValueError, TypeError):
+        position = next(i for i, v in enumerate(cells) if not _parses(v, kind))
+        expected = _KIND_NAMES[kind.rstrip("?")]
+        raise CellError(f"column {column!r} holds {cells.iloc[position]!r}, not {expected}", position) from None
+
+
 def _typed(raw: pd.DataFrame, columns: Sequence[str], path: Path) -> pd.DataFrame:
     out = {}
     for column in columns:
-        kind = _KINDS[column]
         try:
-            out[column] = _parse(raw[column], kind)
-        except (ValueError, TypeError):
-            bad = next(v for v in raw[column] if not _parses(v, kind))
-            expected = _KIND_NAMES[kind.rstrip("?")]
-            raise RecordsError(f"{path}: column {column!r} holds {bad!r}, not {expected}") from None
+            out[column] = parse_column(raw[column], column)
+        except CellError as error:
+            raise RecordsError(f"{path}: row {error.position + 2}: {error}") from None
     return pd.DataFrame(out, columns=list(columns))
 
 
