@@ -12,7 +12,7 @@ variants are never pooled; the tables show each variant as its own row and say s
 from __future__ import annotations
 
 import csv
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,12 +142,10 @@ def check_duplicates(episodes: pd.DataFrame) -> None:
                        f"({first.source}: row {first.row})")
 
 
-def variant_label(row: pd.Series | tuple) -> str:
-    """A short description of a variant: options, checkpoint, commit, config hash (unknown where empty)."""
-    get = row.get if isinstance(row, pd.Series) else (lambda c, d="": getattr(row, c, d))
-    parts = [f"options {get('options') or '(defaults)'}", f"checkpoint {get('checkpoint') or '(none)'}",
-             f"commit {get('commit') or 'unknown'}", f"config {get('config_hash') or 'unknown'}"]
-    return ", ".join(parts)
+def variant_label(values: Mapping[str, object]) -> str:
+    """A variant in words: options, checkpoint, commit, config hash (unknown where empty)."""
+    return (f"options {values.get('options') or '(defaults)'}, checkpoint {values.get('checkpoint') or '(none)'}, "
+            f"commit {values.get('commit') or 'unknown'}, config {values.get('config_hash') or 'unknown'}")
 
 
 def _typed(raw: pd.DataFrame, columns: Sequence[str], path: Path) -> pd.DataFrame:

@@ -1,0 +1,171 @@
+"""The report's figures: relative efficiency vs object count (the paper's figure), and decision statistics.
+
+Every function takes tidy frames and returns a matplotlib Figure (one line per method row, labelled
+with the row's label); `save` writes it as PNG and PDF. The Agg backend is used: nothing opens a window.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from reports.metrics import REFERENCE  # noqa: E402
+from reports.paper import display_name  # noqa: E402
+
+COLOURS = {"vpg": "#7f7f7f", "hierarchical": "#9467bd", "mpgnet": "#2ca02c", "xpgrl": "#d62728",
+           "xpgrl-no-pg": "#ff7f0e", "xpgrl-no-nbv": "#1f77b4", "fixed-threshold": "#8c564b", "random": "#bcbd22"}
+PRIMITIVES = ("grasp", "remove", "push", "move_camera", "infeasible")
+BRANCHES = ("grasp_target", "remove_occluder", "next_best_view")
+REWARD_INFEASIBLE = -100.0
+"""Mirrors `envs.mechanical_search_env.REWARD_INFEASIBLE` (that module imports PyBullet): marks an infeasible motion."""
+PAPER_ALPHA = 0.3
+
+
+def save(figure: Figure, stem: Path) -> list[Path]:
+    """Write `stem`.png (150 dpi) and `stem`.pdf; returns both paths."""
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
+    for path in paths:
+        figure.savefig(path, dpi=150, bbox_inches="tight", metadata={"CreationDate": None} if path.suffix == ".pdf" else None)
+    plt.close(figure)
+    return paths
+
+
+def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
+    """Left: relative efficiency (over vpg) vs object count; right: efficiency. Ours as lines, the paper's faint.
+
+    `cells`: method, agent, objects, efficiency, relative_efficiency; `paper`: agent, objects, efficiency,
+    relative_efficiency.
+    """
+    figure, (relative, absolute) = plt.subplots(1, 2, figsize=(10, 4))
+    for axis, column in ((relative, "relative_efficiency"), (absolute, "efficiency")):
+        for agent, mine in paper.groupby("agent", sort=False):
+            axis.plot(mine.objects, mine[column], linestyle=":", marker="o", alpha=PAPER_ALPHA, color=_colour(agent),
+                      label=f"_paper {agent}")
+        for label, mine in cells.groupby("method", sort=False):
+            mine = mine.sort_values("objects")
+            if mine[column].notna().any():
+                axis.plot(mine.objects, mine[column], marker="s", color=_colour(mine.agent.iloc[0]), label=label)
+        axis.set_xlabel("objects")
+        axis.set_xticks(sorted(set(paper.objects) | set(cells.objects)))
+        axis.grid(alpha=0.3)
+    relative.set_ylabel(f"relative efficiency (efficiency / {display_name(REFERENCE)}'s)")
+    absolute.set_ylabel("efficiency (success % / mean motions)")
+    if not cells.relative_efficiency.notna().any():
+        relative.text(0.5, 0.5, f"no {REFERENCE} episodes:\nour relative efficiency is undefined", ha="center",
+                      va="center", transform=relative.transAxes, fontsize=9)
+    relative.set_title("relative efficiency (paper's figure)")
+    absolute.set_title("efficiency")
+    handles, labels = absolute.get_legend_handles_labels()
+    handles.append(plt.Line2D([], [], linestyle=":", marker="o", color="black", alpha=PAPER_ALPHA))
+    labels.append("the paper's values (faint)")
+    figure.legend(handles, labels, loc="lower center", ncol=min(5, len(labels)), fontsize=8, frameon=False,
+                  bbox_to_anchor=(0.5, -0.08))
+    figure.tight_layout()
+    return figure
+
+
+def primitive_figure(steps: pd.DataFrame) -> Figure:
+    """Per method row: the share of motions of each primitive (infeasible ones apart), per object count."""
+    kind = steps.action.where(steps.reward != REWARD_INFEASIBLE, "infeasible")
+    return _stacked(steps.assign(kind=kind), "kind", PRIMITIVES, "share of motions")
+
+
+def branch_figure(steps: pd.DataFrame) -> Figure:
+    """Per threshold method row: how often each branch of Algorithm 1 fired, per object count."""
+    chosen = steps[steps.branch.isin(BRANCHES)]
+    return _stacked(chosen, "branch", BRANCHES, "share of decisions")
+
+
+def action_success_figure(steps: pd.DataFrame) -> Figure:
+    """Per primitive: the share of executed (feasible) motions that succeeded, vs object count, per method row."""
+    feasible = steps[steps.reward != REWARD_INFEASIBLE]
+    figure, axes = plt.subplots(1, 4, figsize=(14, 3.4), sharey=True)
+    for axis, primitive in zip(axes, PRIMITIVES[:4]):
+        chosen = feasible[feasible.action == primitive]
+        for label, mine in chosen.groupby("method", sort=False):
+            rate = mine.groupby("objects").action_succeeded.mean()
+            axis.plot(rate.index, rate.to_numpy(), marker="o", color=_colour(mine.agent.iloc[0]), label=label)
+        axis.set_title(primitive)
+        axis.set_xlabel("objects")
+        axis.set_ylim(-0.05, 1.05)
+        axis.grid(alpha=0.3)
+    axes[0].set_ylabel("share that succeeded")
+    _legend(figure, axes)
+    return figure
+
+
+def threshold_figure(steps: pd.DataFrame, episodes: pd.DataFrame) -> Figure:
+    """tau1 and tau2 (median and interquartile band) vs object count (all decisions) and vs the target's
+    visible fraction in the first view (first decisions), per threshold method row."""
+    decided = steps.dropna(subset=["tau1", "tau2"])
+    first = decided[decided.step == 1].merge(
+        episodes[["agent", "objects", "scene", "suite_seed", "method", "target_visible_fraction"]],
+        on=["agent", "objects", "scene", "suite_seed", "method"])
+    first = first.assign(visibility=pd.cut(first.target_visible_fraction, [-0.01, 0.2, 0.4, 0.6, 0.9, 1.0]).map(
+        lambda interval: round(interval.right, 1)).astype(float))
+    figure, axes = plt.subplots(2, 2, figsize=(10, 6), sharey=True)
+    for row, tau in enumerate(("tau1", "tau2")):
+        panels = ((decided, "objects", "objects (all decisions)"),
+                  (first, "visibility", "target visible in the first view (bin's upper edge; first decisions)"))
+        for col, (frame, x, xlabel) in enumerate(panels):
+            axis = axes[row, col]
+            for label, mine in frame.groupby("method", sort=False):
+                quartiles = mine.groupby(x)[tau].quantile([0.25, 0.5, 0.75]).unstack()
+                colour = _colour(mine.agent.iloc[0])
+                axis.plot(quartiles.index, quartiles[0.5], marker="o", color=colour, label=label)
+                axis.fill_between(quartiles.index, quartiles[0.25], quartiles[0.75], color=colour, alpha=0.15)
+            axis.set_xlabel(xlabel)
+            axis.set_ylabel(tau)
+            axis.grid(alpha=0.3)
+    _legend(figure, axes.ravel())
+    return figure
+
+
+def _stacked(frame: pd.DataFrame, column: str, categories: tuple[str, ...], ylabel: str) -> Figure:
+    methods = list(dict.fromkeys(frame.method))
+    columns = min(4, max(1, len(methods)))
+    rows = int(np.ceil(max(1, len(methods)) / columns))
+    figure, axes = plt.subplots(rows, columns, figsize=(3.4 * columns, 3 * rows), squeeze=False, sharey=True)
+    colours = plt.get_cmap("tab10")
+    for axis, label in zip(axes.ravel(), methods):
+        shares = pd.crosstab(frame.objects[frame.method == label], frame[column][frame.method == label], normalize="index")
+        bottom = np.zeros(len(shares))
+        for k, category in enumerate(categories):
+            values = shares[category].to_numpy() if category in shares else np.zeros(len(shares))
+            axis.bar([str(n) for n in shares.index], values, bottom=bottom, color=colours(k), label=category)
+            bottom += values
+        axis.set_title(label, fontsize=9)
+        axis.set_xlabel("objects")
+    for axis in axes.ravel()[len(methods):]:
+        axis.axis("off")
+    for axis in axes[:, 0]:
+        axis.set_ylabel(ylabel)
+    if not methods:
+        axes[0, 0].text(0.5, 0.5, "no decisions recorded", ha="center", va="center", transform=axes[0, 0].transAxes)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours(k)) for k in range(len(categories))]
+    figure.legend(handles, categories, loc="lower center", ncol=len(categories), frameon=False, bbox_to_anchor=(0.5, -0.04))
+    figure.tight_layout()
+    return figure
+
+
+def _legend(figure: Figure, axes) -> None:
+    """One legend under the figure with each label once."""
+    handles: dict[str, object] = {}
+    for axis in axes:
+        for handle, label in zip(*axis.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    if handles:
+        figure.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(6, len(handles)), frameon=False,
+                      fontsize=8, bbox_to_anchor=(0.5, -0.06))
+    figure.tight_layout()
+
+
+def _colour(agent: str) -> str:
+    return COLOURS.get(agent, "#17becf")

@@ -1,0 +1,263 @@
+"""`xpgrl report`: every table and figure of the paper rebuilt from records, with the paper's numbers beside ours.
+
+`write_report(results, out)` writes into a scratch folder beside `out` and swaps it into place only
+when everything is written, so a failed report never replaces a good one. `out` holds `report.md`,
+`tables/` (each table as CSV with every statistic, Markdown and LaTeX) and `figures/` (PNG and PDF).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from reports import plots
+from reports.loading import Results
+from reports.paper import paper_efficiency
+from reports.render import Formatted, to_latex, to_markdown
+from reports.tables import (
+    MISSING,
+    PROTOCOL_SCENES,
+    TABLES,
+    efficiency_cells,
+    efficiency_table,
+    method_labels,
+    preset_cells,
+    preset_table,
+    suite_table,
+    table_cells,
+)
+
+REPORT_FILE = "report.md"
+
+
+class ReportError(ValueError):
+    """A report that cannot be written where asked (the folder holds something else, or the records)."""
+
+
+def write_report(results: Results, out: Path, notes: Sequence[str] = ()) -> Path:
+    """Write the report of `results` into `out` (replacing a previous report there); returns report.md's path."""
+    out = Path(out)
+    _check_destination(out, results.files)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        _write(results, scratch, notes)
+        _swap(scratch, out)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return out / REPORT_FILE
+
+
+def _check_destination(out: Path, files: Sequence[Path]) -> None:
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / REPORT_FILE).exists())):
+        raise ReportError(f"{out}: exists and is not a report folder (no {REPORT_FILE}); choose another --out")
+    resolved = out.resolve()
+    for path in files:
+        if resolved in Path(path).resolve().parents:
+            raise ReportError(f"{out}: holds the records {path}; write the report elsewhere")
+
+
+def _swap(new: Path, out: Path) -> None:
+    """Move `new` to `out`; a previous `out` is removed only once `new` is in place."""
+    if not out.exists():
+        os.replace(new, out)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+    os.replace(out, old / out.name)
+    os.replace(new, out)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def split_presets(episodes: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(seeded-suite episodes, preset episodes), by the presets' reserved suite seeds."""
+    from envs.presets import preset_name
+
+    is_preset = episodes.suite_seed.map(lambda seed: preset_name(int(seed)) is not None).astype(bool)
+    return episodes[~is_preset], episodes[is_preset]
+
+
+def _scene_number(suite_seed: int) -> int:
+    from envs.presets import preset_name
+
+    return int(str(preset_name(suite_seed)).rsplit("-", 1)[1])
+
+
+def _write(results: Results, folder: Path, notes: Sequence[str]) -> None:
+    from envs.presets import PRESET_REPEATS
+
+    episodes = results.episodes.assign(method=method_labels(results.episodes))
+    steps = results.steps.merge(episodes[["agent", "objects", "scene", "suite_seed", "source", "method"]],
+                                on=["agent", "objects", "scene", "suite_seed", "source"], how="inner")
+    suites, presets = split_presets(episodes)
+    (folder / "tables").mkdir()
+    (folder / "figures").mkdir()
+    md = ["# xpgrl report: the paper's tables rebuilt from our records", ""]
+    md += _summary(results, suites, presets, notes)
+    provenance = []
+    for spec in TABLES:
+        cells = table_cells(spec, suites)
+        table = suite_table(spec, cells, suites)
+        _save_table(folder, spec.name, table, cells)
+        md += [f"## {spec.title}", "", to_markdown(table), "Ours beside the paper's:", "",
+               _versus_paper(cells, "objects"), ""]
+        provenance.append(_provenance(spec.title, suites[suites.agent.isin(spec.methods) & suites.objects.isin(spec.counts)]))
+    cells = efficiency_cells(suites)
+    table = efficiency_table(cells, suites)
+    _save_table(folder, "efficiency", table, cells)
+    plots.save(plots.efficiency_figure(cells, paper_efficiency()), folder / "figures" / "relative_efficiency")
+    md += ["## Task efficiency", "", to_markdown(table),
+           "![relative efficiency](figures/relative_efficiency.png)", "",
+           "Left: relative efficiency (efficiency over vpg's at the same count), the paper's figure; right: efficiency. "
+           "Lines are ours, faint dotted markers the paper's.", "", _motion_readings(cells), ""]
+    provenance.append(_provenance("Task efficiency", suites[suites.objects.isin((5, 10, 15, 20))]))
+    pcells = preset_cells(presets, _scene_number)
+    table = preset_table(pcells, presets, PRESET_REPEATS)
+    _save_table(folder, "presets", table, pcells)
+    md += ["## Scene presets (Table III's counterpart)", "",
+           "Four scenes of 9 objects after the paper's real-world study (`xpgrl eval --preset paper-scene-K`), "
+           f"{PRESET_REPEATS} seeded repeats each; scene 3 hides the potted meat can fully, scene 4 the banana "
+           "partly behind a sugar box; the paper does not describe scenes 1 and 2, so ours are our choice. "
+           "The paper's are real-robot trials, ours simulated: compare the pattern, not the numbers.", "",
+           to_markdown(table), "Ours beside the paper's:", "", _versus_paper_presets(pcells), ""]
+    provenance.append(_provenance("Scene presets", presets))
+    md += _decisions(folder, steps, episodes)
+    frame = pd.concat(provenance, ignore_index=True)
+    frame.to_csv(folder / "tables" / "provenance.csv", index=False)
+    md += ["## Provenance", "", "Which code, weights and suites each table's rows came from "
+           "(commit and config hash are unknown for records written before those columns existed).", "",
+           _markdown_frame(frame), ""]
+    (folder / REPORT_FILE).write_text("\n".join(md), encoding="utf-8")
+
+
+def _summary(results: Results, suites: pd.DataFrame, presets: pd.DataFrame, notes: Sequence[str]) -> list[str]:
+    counts = suites.groupby(["agent", "objects"]).size()
+    lines = [f"From {len(results.episodes)} episodes ({len(suites)} on seeded suites, {len(presets)} on scene presets) "
+             f"and {len(results.steps)} recorded motions in {len(results.files)} file(s): "
+             + ", ".join(f"`{path}`" for path in results.files) + ".", ""]
+    lines += [f"- {note}" for note in notes]
+    if len(counts):
+        lines.append(f"- Episodes per cell: {counts.min()} to {counts.max()} (the paper: {PROTOCOL_SCENES}); "
+                     f"cells below {PROTOCOL_SCENES} are marked †. Intervals: Wilson 95 % for success rates, "
+                     "percentile bootstrap 95 % (2,000 resamples, seeded) for mean motions.")
+    if results.orphan_steps:
+        lines.append(f"- {results.orphan_steps} recorded motions belong to no recorded episode (a killed run) and are left out.")
+    lines += ["- **Efficiency** is the paper's: success % / mean motions, a failed episode counting the motions it took. "
+              "`efficiency_at_limit` counts every failure at the 10-motion limit: agents that stop differently "
+              "(No-NBV gives up, XPG-RL never does) are compared on success rate and efficiency at the limit. "
+              "The paper's \"actions needed to achieve the task\" may also mean the mean over successful episodes, "
+              "so the tables give that too and say which reading is nearer the paper's numbers.",
+              "- Best value per column **bold**, second <u>underlined</u>, among the rows shown (as the paper).", ""]
+    return lines
+
+
+def _save_table(folder: Path, name: str, table: Formatted, cells: pd.DataFrame) -> None:
+    tables = folder / "tables"
+    cells.round(4).to_csv(tables / f"{name}.csv", index=False)
+    (tables / f"{name}.md").write_text(f"### {table.title}\n\n{to_markdown(table)}", encoding="utf-8")
+    (tables / f"{name}.tex").write_text(to_latex(table, f"tab:{name}"), encoding="utf-8")
+
+
+def _fmt(value: float, digits: int, signed: bool = False) -> str:
+    if value is None or not np.isfinite(value):
+        return MISSING
+    return f"{value:+.{digits}f}" if signed else f"{value:.{digits}f}"
+
+
+def _versus_paper(cells: pd.DataFrame, key: str) -> str:
+    """Per cell: episodes, our success [CI] vs the paper's, our motions [CI] (all and successful) vs the paper's."""
+    if cells.empty:
+        return "(no episodes)\n"
+    rows = []
+    for c in cells.itertuples(index=False):
+        nearer = MISSING
+        if np.isfinite(c.paper_mean_motions) and np.isfinite(c.mean_motions_success):
+            nearer = "all" if abs(c.mean_motions - c.paper_mean_motions) <= abs(c.mean_motions_success - c.paper_mean_motions) \
+                else "successful"
+        rows.append({"method": c.method, key: getattr(c, key), "episodes": c.episodes,
+                     "success %": f"{c.success_rate:.0f} [{c.success_low:.0f}, {c.success_high:.0f}]",
+                     "paper": _fmt(c.paper_success_rate, 0), "Δ success": _fmt(c.diff_success_rate, 0, True),
+                     "motions": f"{c.mean_motions:.2f} [{c.motions_low:.2f}, {c.motions_high:.2f}]",
+                     "motions, successful": _fmt(c.mean_motions_success, 2), "paper motions": _fmt(c.paper_mean_motions, 2),
+                     "Δ motions": _fmt(c.diff_mean_motions, 2, True), "nearer reading": nearer})
+    return _markdown_frame(pd.DataFrame(rows))
+
+
+def _versus_paper_presets(cells: pd.DataFrame) -> str:
+    if cells.empty:
+        return "(no preset episodes)\n"
+    rows = [{"method": c.method, "scene": c.scene, "successes": f"{c.successes}/{c.episodes}",
+             "success % [95 % CI]": f"{c.success_rate:.0f} [{c.success_low:.0f}, {c.success_high:.0f}]",
+             "paper": f"{int(c.paper_successes)}/{int(c.paper_trials)}" if np.isfinite(c.paper_successes) else MISSING,
+             "motions": f"{c.mean_motions:.2f} [{c.motions_low:.2f}, {c.motions_high:.2f}]",
+             "paper motions": _fmt(c.paper_mean_motions, 1), "Δ motions": _fmt(c.diff_mean_motions, 2, True)}
+            for c in cells.itertuples(index=False)]
+    return _markdown_frame(pd.DataFrame(rows))
+
+
+def _motion_readings(cells: pd.DataFrame) -> str:
+    """Which reading of the paper's motion numbers (all episodes, or successful ones) ours come nearer."""
+    both = cells[np.isfinite(cells.paper_mean_motions) & np.isfinite(cells.mean_motions_success)]
+    if both.empty:
+        return "No cell has both our motions and the paper's, so the two readings cannot be compared here."
+    all_gap = (both.mean_motions - both.paper_mean_motions).abs()
+    success_gap = (both.mean_motions_success - both.paper_mean_motions).abs()
+    nearer_all = int((all_gap <= success_gap).sum())
+    verdict = "all episodes" if all_gap.mean() <= success_gap.mean() else "successful episodes only"
+    return (f"**Which motion reading is nearer the paper's?** Over {len(both)} cells with both, our mean motions over "
+            f"all episodes are nearer the paper's in {nearer_all} and over successful episodes in {len(both) - nearer_all}; "
+            f"mean gap {all_gap.mean():.2f} (all) vs {success_gap.mean():.2f} (successful): the nearer reading is {verdict}.")
+
+
+def _decisions(folder: Path, steps: pd.DataFrame, episodes: pd.DataFrame) -> list[str]:
+    md = ["## Decision statistics", ""]
+    if steps.empty:
+        return md + ["No steps.csv beside the episodes: no decision statistics.", ""]
+    figures = {"primitives": ("How often each primitive was chosen (infeasible choices apart)", plots.primitive_figure(steps)),
+               "action_success": ("How often the chosen action succeeded (feasible motions)",
+                                  plots.action_success_figure(steps)),
+               "thresholds": ("tau1 and tau2 of the threshold agents vs object count and target visibility",
+                              plots.threshold_figure(steps, episodes)),
+               "branches": ("How often each branch of Algorithm 1 fired", plots.branch_figure(steps))}
+    for name, (caption, figure) in figures.items():
+        plots.save(figure, folder / "figures" / name)
+        md += [f"### {caption}", "", f"![{name}](figures/{name}.png)", ""]
+    shares = steps.assign(succeeded=steps.action_succeeded.astype(float)).groupby(["method", "action"]).agg(
+        motions=("step", "size"), succeeded=("succeeded", "mean")).reset_index()
+    shares["succeeded"] = (100 * shares.succeeded).round(0)
+    md += ["Motions and the share that succeeded (%), per method and primitive, all counts and suites pooled per row:", "",
+           _markdown_frame(shares), ""]
+    return md
+
+
+def _provenance(title: str, episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per method row of a table: the variant, suite seeds, object counts, episodes and files."""
+    columns = ["table", "method", "agent", "options", "checkpoint", "commit", "config_hash", "suite_seeds", "objects",
+               "episodes", "files"]
+    if episodes.empty:
+        return pd.DataFrame(columns=columns)
+    rows = []
+    for method, group in episodes.groupby("method"):
+        first = group.iloc[0]
+        rows.append({"table": title, "method": method, "agent": first.agent, "options": first.options or "(defaults)",
+                     "checkpoint": first.checkpoint or "(none)", "commit": first.commit or "unknown",
+                     "config_hash": first.config_hash or "unknown",
+                     "suite_seeds": " ".join(map(str, sorted(group.suite_seed.unique()))),
+                     "objects": " ".join(map(str, sorted(group.objects.unique()))), "episodes": len(group),
+                     "files": " ".join(sorted(group.source.unique()))})
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _markdown_frame(frame: pd.DataFrame) -> str:
+    if frame.empty:
+        return "(none)\n"
+    header = "| " + " | ".join(map(str, frame.columns)) + " |"
+    lines = [header, "| " + " | ".join("---" for _ in frame.columns) + " |"]
+    lines += ["| " + " | ".join(str(v).replace("|", "/") for v in row) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
