@@ -38,7 +38,8 @@ def save(figure: Figure, stem: Path) -> list[Path]:
 
 
 def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
-    """Left: relative efficiency (over vpg) vs object count; right: efficiency. Ours as lines, the paper's faint.
+    """Left: relative efficiency (over vpg) vs object count; right: efficiency. Ours as solid lines labelled by
+    method row, the paper's as faint dotted markers labelled "paper: <method>".
 
     `cells`: method, agent, objects, efficiency, relative_efficiency; `paper`: agent, objects, efficiency,
     relative_efficiency.
@@ -47,7 +48,7 @@ def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
     for axis, column in ((relative, "relative_efficiency"), (absolute, "efficiency")):
         for agent, mine in paper.groupby("agent", sort=False):
             axis.plot(mine.objects, mine[column], linestyle=":", marker="o", alpha=PAPER_ALPHA, color=_colour(agent),
-                      label=f"_paper {agent}")
+                      label=f"paper: {display_name(agent)}")
         for label, mine in cells.groupby("method", sort=False):
             mine = mine.sort_values("objects")
             if mine[column].notna().any():
@@ -58,16 +59,11 @@ def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
     relative.set_ylabel(f"relative efficiency (efficiency / {display_name(REFERENCE)}'s)")
     absolute.set_ylabel("efficiency (success % / mean motions)")
     if not cells.relative_efficiency.notna().any():
-        relative.text(0.5, 0.5, f"no {REFERENCE} episodes:\nour relative efficiency is undefined", ha="center",
-                      va="center", transform=relative.transAxes, fontsize=9)
+        relative.text(0.5, 0.97, f"no {REFERENCE} episodes: our relative efficiency is undefined", ha="center",
+                      va="top", transform=relative.transAxes, fontsize=8)
     relative.set_title("relative efficiency (paper's figure)")
     absolute.set_title("efficiency")
-    handles, labels = absolute.get_legend_handles_labels()
-    handles.append(plt.Line2D([], [], linestyle=":", marker="o", color="black", alpha=PAPER_ALPHA))
-    labels.append("the paper's values (faint)")
-    figure.legend(handles, labels, loc="lower center", ncol=min(5, len(labels)), fontsize=8, frameon=False,
-                  bbox_to_anchor=(0.5, -0.08))
-    figure.tight_layout()
+    _legend(figure, [absolute])
     return figure
 
 
@@ -150,7 +146,7 @@ def _stacked(frame: pd.DataFrame, column: str, categories: tuple[str, ...], ylab
     if not methods:
         axes[0, 0].text(0.5, 0.5, "no decisions recorded", ha="center", va="center", transform=axes[0, 0].transAxes)
     handles = [plt.Rectangle((0, 0), 1, 1, color=colours(k)) for k in range(len(categories))]
-    figure.legend(handles, categories, loc="lower center", ncol=len(categories), frameon=False, bbox_to_anchor=(0.5, -0.04))
+    figure.legend(handles, categories, loc="upper center", ncol=len(categories), frameon=False, bbox_to_anchor=(0.5, 0.0))
     figure.tight_layout()
     return figure
 
@@ -162,8 +158,8 @@ def _legend(figure: Figure, axes) -> None:
         for handle, label in zip(*axis.get_legend_handles_labels()):
             handles.setdefault(label, handle)
     if handles:
-        figure.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(6, len(handles)), frameon=False,
-                      fontsize=8, bbox_to_anchor=(0.5, -0.06))
+        figure.legend(list(handles.values()), list(handles), loc="upper center", ncol=min(4, len(handles)), frameon=False,
+                      fontsize=8, bbox_to_anchor=(0.5, 0.0))
     figure.tight_layout()
 
 

@@ -7,10 +7,12 @@ import sys
 
 import typer
 
-from xpgrl_cli import agents_cmd, bench_cmd, calibrate_cmd, demo_cmd, eval_cmd, scene_cmd, train_cmd
+from xpgrl_cli import agents_cmd, bench_cmd, calibrate_cmd, demo_cmd, eval_cmd, report_cmd, reproduce_cmd, scene_cmd, train_cmd
 
 app = typer.Typer(name="xpgrl", no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Mechanical search: XPG-RL and its baselines on one shared PyBullet environment.")
+app.command("reproduce")(reproduce_cmd.reproduce)
+app.command("report")(report_cmd.report)
 app.command("agents")(agents_cmd.agents)
 app.command("scene")(scene_cmd.scene)
 app.command("bench")(bench_cmd.bench)

@@ -260,10 +260,11 @@ def _exclusive(out: Path) -> Iterator[None]:
 def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
              objects: Sequence[int] = (5, 10, 15, 20), scenes: int = 100, suite_seed: int = 0,
              workers: int | None = None, out: Path = Path("runs/eval"), progress: bool = True,
-             image_size: tuple[int, int] = (640, 480)) -> pd.DataFrame:
+             image_size: tuple[int, int] = (640, 480), on_episode: Callable[[Row], None] | None = None) -> pd.DataFrame:
     """Play scenes 0..scenes-1 at each object count, skipping episodes already in `out/episodes.csv`.
 
-    `workers` defaults to the cores available. Returns the sweep's `summary`. Raises UnknownAgentError,
+    `workers` defaults to the cores available; `on_episode(row)` is called after each episode is recorded
+    (for a caller's own progress display). Returns the sweep's `summary`. Raises UnknownAgentError,
     RecordsError (a damaged or foreign records file; nothing is written), EvaluationError, or what the
     agent's constructor raises for bad options.
     """
@@ -284,7 +285,7 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
         out.mkdir(parents=True, exist_ok=True)
         with _exclusive(out):
             drop_unrecorded_steps(steps_path, done)  # validates steps.csv too
-            _sweep(todo, min(workers or len(os.sched_getaffinity(0)), len(todo)), setup, agent, out, progress)
+            _sweep(todo, min(workers or len(os.sched_getaffinity(0)), len(todo)), setup, agent, out, progress, on_episode)
     return summary(load_episodes(episodes_path), agent_name, objects, scenes, suite_seed)
 
 
@@ -300,7 +301,7 @@ def _check_same_agent(episodes: pd.DataFrame, setup: _Setup) -> None:
 
 
 def _sweep(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: Any, out: Path,
-           progress: bool) -> None:
+           progress: bool, on_episode: Callable[[Row], None] | None = None) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -313,6 +314,8 @@ def _sweep(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: 
             append_rows(out / STEPS_FILE, steps, STEP_COLUMNS)  # steps first: orphans are dropped on resume
             append_rows(out / EPISODES_FILE, [episode], EPISODE_COLUMNS)
             bar.advance(task)
+            if on_episode is not None:
+                on_episode(episode)
 
         _play(todo, workers, setup, agent, record)
 

@@ -1,0 +1,34 @@
+"""`xpgrl report`: the paper's tables and figure from the records in some folders."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from xpgrl_cli.options import writable_dir
+
+
+def report(
+    results: Annotated[list[Path], typer.Option("--results", help="Folders with episodes.csv (and steps.csv) in "
+                                                "them or below them; several may follow one --results.")],
+    more: Annotated[list[Path] | None, typer.Argument(hidden=True, help="More --results folders.")] = None,
+    out: Annotated[Path, typer.Option(help="Report folder: report.md, tables/, figures/ (replaced only when the "
+                                           "new report is complete).")] = Path("runs/report"),
+) -> None:
+    """Rebuild the paper's tables and figure from records, with the paper's numbers beside ours.
+
+    Comparison, ablation, short-horizon, efficiency and preset tables (CSV, Markdown, LaTeX), the relative-efficiency
+    plot and decision statistics, into OUT/report.md, OUT/tables/ and OUT/figures/.
+    """
+    writable_dir(out)
+    from reports.loading import load_results
+    from reports.records import RecordsError
+    from reports.report import ReportError, write_report
+
+    try:
+        path = write_report(load_results([*results, *(more or [])]), out)
+    except (RecordsError, ReportError) as error:
+        raise typer.BadParameter(str(error)) from None
+    typer.echo(f"report in {path}")
