@@ -105,7 +105,7 @@ def _write(results: Results, folder: Path, notes: Sequence[str]) -> None:
         table = suite_table(spec, cells, suites)
         _save_table(folder, spec.name, table, cells)
         md += [f"## {spec.title}", "", to_markdown(table), "Ours beside the paper's:", "",
-               _versus_paper(cells, "objects"), ""]
+               _versus_paper(_in_table_order(cells, table, "objects"), "objects"), ""]
         provenance.append(_provenance(spec.title, suites[suites.agent.isin(spec.methods) & suites.objects.isin(spec.counts)]))
     cells = efficiency_cells(suites)
     table = efficiency_table(cells, suites)
@@ -124,9 +124,9 @@ def _write(results: Results, folder: Path, notes: Sequence[str]) -> None:
            f"{PRESET_REPEATS} seeded repeats each; scene 3 hides the potted meat can fully, scene 4 the banana "
            "partly behind a sugar box; the paper does not describe scenes 1 and 2, so ours are our choice. "
            "The paper's are real-robot trials, ours simulated: compare the pattern, not the numbers.", "",
-           to_markdown(table), "Ours beside the paper's:", "", _versus_paper_presets(pcells), ""]
+           to_markdown(table), "Ours beside the paper's:", "", _versus_paper_presets(_in_table_order(pcells, table, "scene")), ""]
     provenance.append(_provenance("Scene presets", presets))
-    md += _decisions(folder, steps, episodes)
+    md += _decisions(folder, steps[steps.suite_seed.isin(set(suites.suite_seed))], suites)
     frame = pd.concat(provenance, ignore_index=True)
     frame.to_csv(folder / "tables" / "provenance.csv", index=False)
     md += ["## Provenance", "", "Which code, weights and suites each table's rows came from "
@@ -152,7 +152,8 @@ def _summary(results: Results, suites: pd.DataFrame, presets: pd.DataFrame, note
               "(No-NBV gives up, XPG-RL never does) are compared on success rate and efficiency at the limit. "
               "The paper's \"actions needed to achieve the task\" may also mean the mean over successful episodes, "
               "so the tables give that too and say which reading is nearer the paper's numbers.",
-              "- Best value per column **bold**, second <u>underlined</u>, among the rows shown (as the paper).", ""]
+              "- Best value per column **bold** (ties too), second <u>underlined</u>, among the rows shown, as the paper; "
+              "no mark where every row has the same value.", ""]
     return lines
 
 
@@ -169,6 +170,11 @@ def _fmt(value: float, digits: int, signed: bool = False) -> str:
     return f"{value:+.{digits}f}" if signed else f"{value:.{digits}f}"
 
 
+def _in_table_order(cells: pd.DataFrame, table: Formatted, key: str) -> pd.DataFrame:
+    order = {label: i for i, (label, _) in enumerate(table.rows)}
+    return cells.assign(_order=cells.method.map(order)).sort_values(["_order", key]).drop(columns="_order")
+
+
 def _versus_paper(cells: pd.DataFrame, key: str) -> str:
     """Per cell: episodes, our success [CI] vs the paper's, our motions [CI] (all and successful) vs the paper's."""
     if cells.empty:
@@ -177,8 +183,8 @@ def _versus_paper(cells: pd.DataFrame, key: str) -> str:
     for c in cells.itertuples(index=False):
         nearer = MISSING
         if np.isfinite(c.paper_mean_motions) and np.isfinite(c.mean_motions_success):
-            nearer = "all" if abs(c.mean_motions - c.paper_mean_motions) <= abs(c.mean_motions_success - c.paper_mean_motions) \
-                else "successful"
+            gaps = abs(c.mean_motions - c.paper_mean_motions), abs(c.mean_motions_success - c.paper_mean_motions)
+            nearer = "same" if np.isclose(*gaps) else ("all" if gaps[0] < gaps[1] else "successful")
         rows.append({"method": c.method, key: getattr(c, key), "episodes": c.episodes,
                      "success %": f"{c.success_rate:.0f} [{c.success_low:.0f}, {c.success_high:.0f}]",
                      "paper": _fmt(c.paper_success_rate, 0), "Δ success": _fmt(c.diff_success_rate, 0, True),
@@ -207,15 +213,20 @@ def _motion_readings(cells: pd.DataFrame) -> str:
         return "No cell has both our motions and the paper's, so the two readings cannot be compared here."
     all_gap = (both.mean_motions - both.paper_mean_motions).abs()
     success_gap = (both.mean_motions_success - both.paper_mean_motions).abs()
-    nearer_all = int((all_gap <= success_gap).sum())
-    verdict = "all episodes" if all_gap.mean() <= success_gap.mean() else "successful episodes only"
-    return (f"**Which motion reading is nearer the paper's?** Over {len(both)} cells with both, our mean motions over "
-            f"all episodes are nearer the paper's in {nearer_all} and over successful episodes in {len(both) - nearer_all}; "
-            f"mean gap {all_gap.mean():.2f} (all) vs {success_gap.mean():.2f} (successful): the nearer reading is {verdict}.")
+    same = np.isclose(all_gap, success_gap)
+    nearer_all, nearer_success = int(((all_gap < success_gap) & ~same).sum()), int(((success_gap < all_gap) & ~same).sum())
+    if np.isclose(all_gap.mean(), success_gap.mean()):
+        verdict = "neither (the readings agree where every episode succeeded)"
+    else:
+        verdict = "all episodes" if all_gap.mean() < success_gap.mean() else "successful episodes only"
+    return (f"**Which motion reading is nearer the paper's?** Of {len(both)} cells with both, our mean motions over all "
+            f"episodes are nearer the paper's in {nearer_all}, over successful episodes in {nearer_success}, equally near in "
+            f"{int(same.sum())}; mean gap {all_gap.mean():.2f} (all) vs {success_gap.mean():.2f} (successful): "
+            f"the nearer reading is {verdict}.")
 
 
 def _decisions(folder: Path, steps: pd.DataFrame, episodes: pd.DataFrame) -> list[str]:
-    md = ["## Decision statistics", ""]
+    md = ["## Decision statistics", "", "From the recorded motions of the seeded-suite episodes (presets left out).", ""]
     if steps.empty:
         return md + ["No steps.csv beside the episodes: no decision statistics.", ""]
     figures = {"primitives": ("How often each primitive was chosen (infeasible choices apart)", plots.primitive_figure(steps)),
@@ -229,7 +240,7 @@ def _decisions(folder: Path, steps: pd.DataFrame, episodes: pd.DataFrame) -> lis
         md += [f"### {caption}", "", f"![{name}](figures/{name}.png)", ""]
     shares = steps.assign(succeeded=steps.action_succeeded.astype(float)).groupby(["method", "action"]).agg(
         motions=("step", "size"), succeeded=("succeeded", "mean")).reset_index()
-    shares["succeeded"] = (100 * shares.succeeded).round(0)
+    shares["succeeded"] = (100 * shares.succeeded).round(0).astype(int)
     md += ["Motions and the share that succeeded (%), per method and primitive, all counts and suites pooled per row:", "",
            _markdown_frame(shares), ""]
     return md

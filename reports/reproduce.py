@@ -23,6 +23,9 @@ SHORT_HORIZON_COUNTS = (3, 4, 5)
 DEFAULT_SCENES = 10
 """Scenes per object count of the default run (about 15 minutes on 2 cores); the paper's protocol is 100."""
 RECORDS, REPORT = "records", "report"
+SMALL_JOB = 10
+"""Jobs with at most this many episodes to play run in this process: starting worker processes (each
+importing torch and loading the weights) costs more than a preset's 5 episodes."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,10 @@ def episode_weight(objects: int) -> int:
 
 def run(jobs: Sequence[Job], records: Path, workers: int | None,
         on_start: Callable[[Job, int], None] | None = None, on_episode: Callable[[dict], None] | None = None) -> None:
-    """Evaluate every job into `records` (skipping recorded episodes); `on_start(job, pending)` before each."""
+    """Evaluate every job into `records` (skipping recorded episodes); `on_start(job, pending)` before each.
+
+    `workers` (default: the cores) play the larger jobs; jobs of at most SMALL_JOB episodes use one.
+    """
     from agents.runners.evaluation import evaluate
 
     for job in jobs:
@@ -86,7 +92,7 @@ def run(jobs: Sequence[Job], records: Path, workers: int | None,
             on_start(job, pending)
         if pending:
             evaluate(job.agent, {}, objects=job.objects, scenes=job.scenes, suite_seed=job.suite_seed,
-                     workers=workers, out=records, progress=False,
+                     workers=1 if pending <= SMALL_JOB else workers, out=records, progress=False,
                      on_episode=on_episode)
 
 
