@@ -114,7 +114,8 @@ def _write(results: Results, folder: Path, notes: Sequence[str]) -> None:
     md += ["## Task efficiency", "", to_markdown(table),
            "![relative efficiency](figures/relative_efficiency.png)", "",
            "Left: relative efficiency (efficiency over vpg's at the same count), the paper's figure; right: efficiency. "
-           "Lines are ours, faint dotted markers the paper's.", "", _motion_readings(cells), ""]
+           "Lines are ours, faint dotted markers the paper's.", "", "Ours beside the paper's:", "",
+           _versus_paper_efficiency(_in_table_order(cells, table, "objects")), "", _motion_readings(cells), ""]
     provenance.append(_provenance("Task efficiency", suites[suites.objects.isin((5, 10, 15, 20))]))
     pcells = preset_cells(presets, _scene_number)
     table = preset_table(pcells, presets, PRESET_REPEATS)
@@ -191,6 +192,18 @@ def _versus_paper(cells: pd.DataFrame, key: str) -> str:
                      "motions": f"{c.mean_motions:.2f} [{c.motions_low:.2f}, {c.motions_high:.2f}]",
                      "motions, successful": _fmt(c.mean_motions_success, 2), "paper motions": _fmt(c.paper_mean_motions, 2),
                      "Δ motions": _fmt(c.diff_mean_motions, 2, True), "nearer reading": nearer})
+    return _markdown_frame(pd.DataFrame(rows))
+
+
+def _versus_paper_efficiency(cells: pd.DataFrame) -> str:
+    """Per cell: both efficiencies and relative efficiency, the paper's efficiency and relative efficiency, differences."""
+    if cells.empty:
+        return "(no episodes)\n"
+    rows = [{"method": c.method, "objects": c.objects, "episodes": c.episodes, "efficiency": _fmt(c.efficiency, 1),
+             "paper": _fmt(c.paper_efficiency, 1), "Δ": _fmt(c.diff_efficiency, 1, True),
+             "efficiency at limit": _fmt(c.efficiency_at_limit, 1), "relative": _fmt(c.relative_efficiency, 2),
+             "paper relative": _fmt(c.paper_relative_efficiency, 2), "Δ relative": _fmt(c.diff_relative_efficiency, 2, True)}
+            for c in cells.itertuples(index=False)]
     return _markdown_frame(pd.DataFrame(rows))
 
 
