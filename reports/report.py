@@ -83,9 +83,10 @@ def split_presets(episodes: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def _scene_number(suite_seed: int) -> int:
-    from envs.presets import preset_name
+    """1-4: the paper's scene number of a preset's suite seed."""
+    from envs.presets import PRESET_SUITE_SEEDS
 
-    return int(str(preset_name(suite_seed)).rsplit("-", 1)[1])
+    return list(PRESET_SUITE_SEEDS.values()).index(suite_seed) + 1
 
 
 def _write(results: Results, folder: Path, notes: Sequence[str]) -> None:

@@ -13,7 +13,6 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
 import pandas as pd
 
 from reports.loading import VARIANT_COLUMNS, variant_label
@@ -216,8 +215,3 @@ def preset_table(cells: pd.DataFrame, episodes: pd.DataFrame, repeats: int) -> F
         rows.append((label, (*shown, *texts[4:])))
     return Formatted(base.title, base.groups, tuple(rows), base.marks, base.notes)
 
-
-def summary_number(values: pd.Series) -> float:
-    """Mean of the finite values (NaN if none): for one-line summaries of a difference column."""
-    finite = values[np.isfinite(values.astype(float))]
-    return float(finite.mean()) if len(finite) else float("nan")

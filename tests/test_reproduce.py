@@ -42,3 +42,16 @@ def test_reproduce_evaluates_resumes_and_reports(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit):  # a rerun plays nothing again
         main(argv)
     assert (tmp_path / "records" / "episodes.csv").read_text() == records
+
+
+def test_eval_preset_records_rows_under_the_presets_seed(tmp_path, capsys):
+    from reports.records import load_episodes
+
+    argv = ["eval", "--agent", "fixed-threshold", "--preset", "paper-scene-3", "--scenes", "1", "--workers", "1",
+            "--image-size", "160x120", "--no-progress", "--out", str(tmp_path)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 0, capsys.readouterr().err
+    rows = load_episodes(tmp_path / "episodes.csv")
+    assert list(zip(rows.objects, rows.scene, rows.suite_seed, rows.target)) == [(9, 0, 9_000_003, "potted_meat_can")]
+    assert rows.target_visible_fraction[0] == 0.0
