@@ -38,15 +38,16 @@ def save(figure: Figure, stem: Path) -> list[Path]:
 
 
 def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
-    """Left: relative efficiency (over vpg) vs object count; right: efficiency. Ours as solid lines labelled by
-    method row, the paper's as faint dotted markers labelled "paper: <method>".
+    """Relative efficiency (over vpg), efficiency, and efficiency at the limit vs object count. Ours as solid
+    lines labelled by method row, the paper's (first two panels) as faint dotted markers labelled "paper: <method>".
 
     `cells`: method, agent, objects, efficiency, relative_efficiency; `paper`: agent, objects, efficiency,
     relative_efficiency.
     """
-    figure, (relative, absolute) = plt.subplots(1, 2, figsize=(10, 4))
-    for axis, column in ((relative, "relative_efficiency"), (absolute, "efficiency")):
-        for agent, mine in paper.groupby("agent", sort=False):
+    figure, (relative, absolute, at_limit) = plt.subplots(1, 3, figsize=(14, 4))
+    for axis, column in ((relative, "relative_efficiency"), (absolute, "efficiency"), (at_limit, "efficiency_at_limit")):
+        theirs = paper.groupby("agent", sort=False) if column in paper else []  # the paper has no efficiency at limit
+        for agent, mine in theirs:
             axis.plot(mine.objects, mine[column], linestyle=":", marker="o", alpha=PAPER_ALPHA, color=_colour(agent),
                       label=f"paper: {display_name(agent)}")
         for label, mine in cells.groupby("method", sort=False):
@@ -63,6 +64,8 @@ def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
                       va="top", transform=relative.transAxes, fontsize=8)
     relative.set_title("relative efficiency (paper's figure)")
     absolute.set_title("efficiency")
+    at_limit.set_ylabel("efficiency, failures at the 10-motion limit")
+    at_limit.set_title("efficiency at limit (ours only)")
     _legend(figure, [absolute])
     return figure
 

@@ -114,8 +114,9 @@ def _write(results: Results, folder: Path, notes: Sequence[str]) -> None:
     plots.save(plots.efficiency_figure(cells, paper_efficiency()), folder / "figures" / "relative_efficiency")
     md += ["## Task efficiency", "", to_markdown(table),
            "![relative efficiency](figures/relative_efficiency.png)", "",
-           "Left: relative efficiency (efficiency over vpg's at the same count), the paper's figure; right: efficiency. "
-           "Lines are ours, faint dotted markers the paper's.", "", "Ours beside the paper's:", "",
+           "Left: relative efficiency (efficiency over vpg's at the same count), the paper's figure; middle: efficiency; "
+           "right: efficiency with every failure at the 10-motion limit. Lines are ours, faint dotted markers the paper's.",
+           "", "Ours beside the paper's:", "",
            _versus_paper_efficiency(_in_table_order(cells, table, "objects")), "", _motion_readings(cells), ""]
     provenance.append(_provenance("Task efficiency", suites[suites.objects.isin((5, 10, 15, 20))]))
     pcells = preset_cells(presets, _scene_number)

@@ -108,8 +108,9 @@ def planned_results(records: Path, jobs: Sequence[Job]) -> Results:
     return Results(mine(results.episodes), mine(results.steps), results.files, results.orphan_steps)
 
 
-def notes(scenes: int, missing: Sequence[tuple[str, str]], wall_time_s: float | None) -> list[str]:
-    """What the report says about how it was made."""
+def notes(scenes: int, missing: Sequence[tuple[str, str]], wall_time_s: float | None, played: int = 0,
+          episode_time_s: float | None = None) -> list[str]:
+    """What the report says about how it was made: scenes, missing agents, the time this run took."""
     lines = [f"Made by `xpgrl reproduce --scenes {scenes}`: test suite seed {TEST_SUITE_SEED}, scenes 0..{scenes - 1} "
              f"per object count" + (" (the paper's protocol)." if scenes >= 100 else
                                     ", fewer than the paper's 100 to finish in minutes; `xpgrl reproduce --scenes 100` "
@@ -118,5 +119,8 @@ def notes(scenes: int, missing: Sequence[tuple[str, str]], wall_time_s: float | 
         lines.append("Not evaluated, not ready in this install: " + ", ".join(f"{n} ({s})" for n, s in missing)
                      + "; their rows show —.")
     if wall_time_s is not None:
-        lines.append(f"Evaluation wall time of this run: {wall_time_s / 60:.1f} min (episodes already recorded were not replayed).")
+        lines.append(f"This run played {played} episodes in {wall_time_s / 60:.1f} min"
+                     + (" (the others were already recorded)." if played else ": all were already recorded."))
+    if episode_time_s is not None:
+        lines.append(f"The planned episodes took {episode_time_s / 60:.1f} min in all, summed over episodes (`wall_time_s`).")
     return lines

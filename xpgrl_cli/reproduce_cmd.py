@@ -63,8 +63,9 @@ def reproduce(
             plan_module.run(jobs, records, workers, started, finished)
             bar.update(task, completed=total, description="done")
         wall = time.perf_counter() - start
-        path = write_report(plan_module.planned_results(records, jobs), out / plan_module.REPORT,
-                            plan_module.notes(scenes, missing, wall))
+        results = plan_module.planned_results(records, jobs)
+        path = write_report(results, out / plan_module.REPORT,
+                            plan_module.notes(scenes, missing, wall, len(pending), float(results.episodes.wall_time_s.sum())))
     except (RecordsError, ReportError, EvaluationError) as error:
         raise typer.BadParameter(str(error)) from None
     typer.echo(f"evaluated in {wall / 60:.1f} min; report in {path}")
