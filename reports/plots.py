@@ -91,6 +91,9 @@ def action_success_figure(steps: pd.DataFrame) -> Figure:
         for label, mine in chosen.groupby("method", sort=False):
             rate = mine.groupby("objects").action_succeeded.mean()
             axis.plot(rate.index, rate.to_numpy(), marker="o", color=_colour(mine.agent.iloc[0]), label=label)
+        if chosen.empty:
+            axis.text(0.5, 0.5, f"no {primitive} motions", ha="center", va="center", transform=axis.transAxes)
+        axis.set_xticks(sorted(feasible.objects.unique()))
         axis.set_title(primitive)
         axis.set_xlabel("objects")
         axis.set_ylim(-0.05, 1.05)
@@ -120,6 +123,8 @@ def threshold_figure(steps: pd.DataFrame, episodes: pd.DataFrame) -> Figure:
                 colour = _colour(mine.agent.iloc[0])
                 axis.plot(quartiles.index, quartiles[0.5], marker="o", color=colour, label=label)
                 axis.fill_between(quartiles.index, quartiles[0.25], quartiles[0.75], color=colour, alpha=0.15)
+            if x == "objects":
+                axis.set_xticks(sorted(frame.objects.unique()))
             axis.set_xlabel(xlabel)
             axis.set_ylabel(tau)
             axis.grid(alpha=0.3)
