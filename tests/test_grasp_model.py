@@ -116,8 +116,8 @@ def test_a_missing_model_is_a_one_line_error(tmp_path):
         load_scorer(tmp_path)
 
 
-@pytest.mark.skipif(not (SHIPPED_MODEL / "config.json").is_file(), reason="the learned scorer is not shipped in this tree")
 def test_the_shipped_model_prefers_a_centred_grasp_to_one_with_a_finger_in_the_air():
+    assert (SHIPPED_MODEL / "config.json").is_file(), "the learned scorer ships with the package"
     view, grasp = _box_view()
     scorer = load_scorer()
     # Same analytic features, so only the patch can tell them apart: 3.5 cm aside, one finger closes on air.
