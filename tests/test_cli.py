@@ -30,6 +30,12 @@ def test_help_imports_nothing_heavy():
     assert "scene" in result.stdout and "agents" in result.stdout
 
 
+def test_no_arguments_prints_help_and_no_error_line(capsys):
+    code, out, err = run([], capsys)
+    assert code == 0 and "Usage: xpgrl" in out and "Commands" in out
+    assert err.strip() == "", err
+
+
 def test_agents_lists_every_registered_name(capsys):
     from agents.registry import AGENTS
 

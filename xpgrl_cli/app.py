@@ -26,7 +26,10 @@ def main(argv: list[str] | None = None) -> None:
     try:
         code = command.main(args=argv, prog_name="xpgrl", standalone_mode=False)
     except typer.TyperException as error:  # typer's own click: usage errors, bad parameters
-        typer.echo(f"error: {error.format_message()}", err=True)
+        message = error.format_message()
+        if not message:  # `xpgrl` alone: the help is already printed, and nothing went wrong
+            sys.exit(0)
+        typer.echo(f"error: {message}", err=True)
         sys.exit(error.exit_code)
     except typer.Abort:
         typer.echo("aborted", err=True)
