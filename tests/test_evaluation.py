@@ -149,15 +149,23 @@ def test_killed_sweep_resumes_without_losing_or_repeating(tmp_path):
     assert len(load_episodes(episodes)) == 7
 
 
+def test_a_checkpoint_for_an_agent_without_weights_is_refused(tmp_path):
+    with pytest.raises(EvaluationError, match="'random' has no weights"):
+        evaluate("random", {"checkpoint": tmp_path}, objects=(3,), scenes=1, workers=1, out=tmp_path / "eval",
+                 progress=False, image_size=SMALL)
+    assert not (tmp_path / "eval").exists()
+
+
 def test_resuming_with_other_weights_is_refused(tmp_path):
-    weights = tmp_path / "weights.safetensors"
-    weights.write_bytes(b"not really weights")
     out = tmp_path / "eval"
-    evaluate("random", {"checkpoint": weights}, objects=(3,), scenes=1, workers=1, out=out, progress=False,
-             image_size=SMALL)
-    assert len(load_episodes(out / "episodes.csv").checkpoint.iloc[0]) == 12
-    with pytest.raises(EvaluationError, match="another output folder"):
-        evaluate("random", {}, objects=(3,), scenes=2, workers=1, out=out, progress=False, image_size=SMALL)
+    row = dict(zip(EPISODE_COLUMNS, ["xpgrl", 3, 0, 0, True, 1, "target_lifted", "a", 0.5, 1, 0, 0, 0, 0, 1.0,
+                                     "0123456789ab", ""], strict=False))
+    out.mkdir()
+    append_rows(out / "episodes.csv", [row], EPISODE_COLUMNS)
+    before = (out / "episodes.csv").read_text()
+    with pytest.raises(EvaluationError, match="checkpoint '0123456789ab', not '[0-9a-f]{12}'; use another output folder"):
+        evaluate("xpgrl", {}, objects=(3,), scenes=2, workers=1, out=out, progress=False, image_size=SMALL)
+    assert (out / "episodes.csv").read_text() == before
 
 
 def test_resuming_with_other_options_is_refused(tmp_path, capsys):
@@ -234,7 +242,9 @@ def test_eval_cli_prints_the_summary(tmp_path, capsys):
     (["--agent", "random", "--image-size", "640"], "WIDTHxHEIGHT"),
     (["--agent", "random", "--tau1", "0.3"], "--tau1 is for fixed-threshold"),
     (["--agent", "fixed-threshold", "--tau2", "1.5"], "tau2"),
-    (["--agent", "random", "--checkpoint", "/no/such/folder"], "does not exist"),
+    (["--agent", "xpgrl", "--checkpoint", "/no/such/folder"], "does not exist"),
+    (["--agent", "random", "--checkpoint", str(REPO / "agents" / "checkpoints" / "xpgrl")], "'random' has no weights"),
+    (["--agent", "fixed-threshold", "--checkpoint", "/no/such/folder"], "'fixed-threshold' has no weights"),
     (["--objects", "5"], "agent"),
 ])
 def test_eval_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, message):

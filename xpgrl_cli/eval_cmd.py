@@ -40,6 +40,10 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
         raise typer.BadParameter(f"no checkpoint shipped for {agent!r}; {train_hint(agent)}")
     options: dict[str, Any] = {}
     if checkpoint is not None:
+        from agents.runners.evaluation import takes_checkpoint
+
+        if not takes_checkpoint(agent):
+            raise typer.BadParameter(f"agent {agent!r} has no weights; --checkpoint is only for learned agents")
         if not checkpoint.exists():
             raise typer.BadParameter(f"--checkpoint {checkpoint} does not exist")
         options["checkpoint"] = checkpoint

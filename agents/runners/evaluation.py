@@ -73,8 +73,18 @@ def checkpoint_id(checkpoint: str | Path | None) -> str:
     return digest.hexdigest()[:12]
 
 
+def takes_checkpoint(agent_name: str) -> bool:
+    """Whether the agent has weights to load: its constructor takes a `checkpoint`."""
+    return "checkpoint" in inspect.signature(agent_class(agent_name)).parameters
+
+
 def build_agent(agent_name: str, options: Mapping[str, Any]) -> Any:
-    """`make_agent`, with what its constructor refuses (a bad checkpoint, bad thresholds) as EvaluationError."""
+    """`make_agent`, with what its constructor refuses (a bad checkpoint, bad thresholds) as EvaluationError.
+
+    A checkpoint for an agent without weights is refused too, rather than ignored and hashed into the records.
+    """
+    if options.get("checkpoint") is not None and not takes_checkpoint(agent_name):
+        raise EvaluationError(f"agent {agent_name!r} has no weights; --checkpoint is only for learned agents")
     try:
         agent = make_agent(agent_name, **options)
     except ValueError as error:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -21,8 +20,7 @@ class FixedThresholdAgent:
 
     name = "fixed-threshold"
 
-    def __init__(self, tau1: float = 0.5, tau2: float = 0.5, tau2_unseen: float | None = None,
-                 checkpoint: Path | None = None, seed: int = 0) -> None:
+    def __init__(self, tau1: float = 0.5, tau2: float = 0.5, tau2_unseen: float | None = None, seed: int = 0) -> None:
         tau2_unseen = tau2 if tau2_unseen is None else tau2_unseen
         if not all(0.0 <= tau <= 1.0 for tau in (tau1, tau2, tau2_unseen)):
             raise ValueError(f"thresholds must lie in [0, 1], got tau1={tau1}, tau2={tau2}, tau2_unseen={tau2_unseen}")
@@ -44,7 +42,7 @@ class RandomAgent:
 
     name = "random"
 
-    def __init__(self, checkpoint: Path | None = None, seed: int = 0) -> None:
+    def __init__(self, seed: int = 0) -> None:
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.env: SkillEnv | None = None
