@@ -20,16 +20,20 @@ KEY_COLUMNS: tuple[str, ...] = ("agent", "objects", "scene", "suite_seed")
 EPISODE_COLUMNS: tuple[str, ...] = (
     *KEY_COLUMNS, "success", "motions", "reason", "target", "target_visible_fraction",
     "grasps", "removals", "pushes", "camera_moves", "infeasible", "wall_time_s", "checkpoint", "options",
+    "commit", "config_hash",
 )
 """`grasps` .. `camera_moves` count executed motions per primitive and `infeasible` the motions that
-had nothing to act on, so the five add up to `motions`. `checkpoint` is a short id of the weights
-("" for agents without any); `options` the agent's other constructor options that differ from their
-defaults, as space-separated `name=value` ("" = all defaults, e.g. `tau1=0.3` for fixed-threshold);
-`reason` is the env's end reason (success, motion_limit, ...)."""
+had nothing to act on, so the five add up to `motions`. `checkpoint` is a short id of the weights and
+normalisation statistics ("" for agents without any); `options` the agent's other constructor options
+that differ from their defaults, as space-separated `name=value` ("" = all defaults, e.g. `tau1=0.3` for
+fixed-threshold); `reason` is the env's end reason (success, motion_limit, ...). `commit` is the git
+short hash of the code that played the episode (`-dirty` if the tree had changes) and `config_hash`
+a hash of the env and perception configuration (`agents.runners.provenance`)."""
 
-ADDED_COLUMNS: dict[str, str] = {"options": ""}
-"""Columns added after files were first written, with the value an older file without them means.
-Such files load with the value filled in, and are rewritten with the column before anything is appended."""
+ADDED_COLUMNS: dict[str, str] = {"options": "", "commit": "", "config_hash": ""}
+"""Columns added after files were first written, with the value an older file without them means
+("" = not recorded). Such files load with the value filled in, and are rewritten with the columns before
+anything is appended."""
 
 STEP_COLUMNS: tuple[str, ...] = (
     *KEY_COLUMNS, "step", "action", "q_target", "q_occlude", "tau1", "tau2", "branch", "acted_on",
@@ -43,7 +47,8 @@ _KINDS: dict[str, str] = {
     "agent": "str", "objects": "int", "scene": "int", "suite_seed": "int", "success": "bool",
     "motions": "int", "reason": "str", "target": "str", "target_visible_fraction": "float",
     "grasps": "int", "removals": "int", "pushes": "int", "camera_moves": "int", "infeasible": "int",
-    "wall_time_s": "float", "checkpoint": "str", "options": "str", "step": "int", "action": "str", "q_target": "float?",
+    "wall_time_s": "float", "checkpoint": "str", "options": "str", "commit": "str", "config_hash": "str",
+    "step": "int", "action": "str", "q_target": "float?",
     "q_occlude": "float?", "tau1": "float?", "tau2": "float?", "branch": "str", "acted_on": "int?",
     "action_succeeded": "bool", "reward": "float", "lifted": "int?", "removed": "str", "displaced": "str",
 }
@@ -133,13 +138,12 @@ def load_records(path: Path, columns: Sequence[str]) -> pd.DataFrame:
 
 
 def _check_header(path: Path, columns: Sequence[str]) -> list[str]:
-    """The file's columns: `columns`, or `columns` without the ADDED_COLUMNS (an older file); else RecordsError."""
+    """The file's columns: `columns`, or `columns` without some ADDED_COLUMNS (an older file); else RecordsError."""
     with open(path, encoding="utf-8", errors="replace") as handle:
         header = handle.readline().rstrip("\r\n")
-    older = [c for c in columns if c not in ADDED_COLUMNS]
-    for accepted in (list(columns), older):
-        if header == ",".join(accepted):
-            return accepted
+    present = header.split(",")
+    if present == [c for c in columns if c in present] and set(columns) - set(present) <= set(ADDED_COLUMNS):
+        return present
     raise RecordsError(f"{path}: not an xpgrl records file with columns {', '.join(columns[:4])}, ... "
                        f"(header {header[:60]!r})")
 

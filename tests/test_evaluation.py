@@ -4,6 +4,7 @@ resuming a killed sweep, and one-line errors for bad input and damaged records."
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -190,18 +191,82 @@ def test_options_id_names_what_differs_from_the_defaults():
     assert options_id("random", {"seed": 3}) == "seed=3"
 
 
-def test_episodes_csv_without_the_options_column_still_loads_and_grows(tmp_path):
-    older = [c for c in EPISODE_COLUMNS if c != "options"]
+@pytest.mark.parametrize("missing", [("options", "commit", "config_hash"), ("commit", "config_hash")])
+def test_episodes_csv_without_the_later_columns_still_loads_and_grows(tmp_path, missing):
+    older = [c for c in EPISODE_COLUMNS if c not in missing]
     path = tmp_path / "episodes.csv"
-    path.write_text(",".join(older) + "\nrandom,3,0,0,True,1,target_lifted,a,0.5,1,0,0,0,0,1.0,\n")
-    assert list(load_episodes(path).options) == [""] and recorded_keys(path) == {("random", 3, 0, 0)}
-    row = dict(zip(EPISODE_COLUMNS, ["fixed-threshold", 3, 0, 0, False, 2, "motion_limit", "b", 0.25, 1, 1, 0, 0,
-                                     0, 2.0, "", "tau1=0.3"], strict=True))
+    old_row = {"agent": "random", "objects": 3, "scene": 0, "suite_seed": 0, "success": True, "motions": 1,
+               "reason": "target_lifted", "target": "a", "target_visible_fraction": 0.5, "grasps": 1, "removals": 0,
+               "pushes": 0, "camera_moves": 0, "infeasible": 0, "wall_time_s": 1.0, "checkpoint": "", "options": ""}
+    path.write_text(",".join(older) + "\n" + ",".join(str(old_row.get(c, "")) for c in older) + "\n")
+    loaded = load_episodes(path)
+    assert list(loaded.options) == list(loaded.commit) == list(loaded.config_hash) == [""]
+    assert recorded_keys(path) == {("random", 3, 0, 0)}
+    row = old_row | {"agent": "fixed-threshold", "options": "tau1=0.3", "commit": "abc1234", "config_hash": "f" * 12}
     append_rows(path, [row], EPISODE_COLUMNS)
-    assert path.read_text().splitlines()[0] == ",".join(EPISODE_COLUMNS)  # rewritten with the column first
+    assert path.read_text().splitlines()[0] == ",".join(EPISODE_COLUMNS)  # rewritten with the columns first
     episodes = load_episodes(path)
     assert list(episodes.agent) == ["fixed-threshold", "random"] and list(episodes.options) == ["tau1=0.3", ""]
+    assert list(episodes.commit) == ["abc1234", ""]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_rows_record_the_commit_and_the_config_hash(tmp_path, monkeypatch):
+    from agents.runners import provenance
+
+    evaluate("random", {}, objects=(3,), scenes=1, workers=1, out=tmp_path, progress=False, image_size=SMALL)
+    row = load_episodes(tmp_path / "episodes.csv").iloc[0]
+    assert row.commit == provenance.source_commit() and re.fullmatch(r"[0-9a-f]{7,}(-dirty)?", row.commit)
+    assert row.config_hash == provenance.config_hash({"image_size": SMALL})
+    assert re.fullmatch(r"[0-9a-f]{12}", row.config_hash)
+    # The same in a fresh process; other when the image size or a perception constant changes.
+    fresh = subprocess.run([sys.executable, "-c", "from agents.runners.provenance import config_hash; "
+                            "print(config_hash({'image_size': (160, 120)}))"], cwd=REPO, capture_output=True,
+                           text=True, check=True, env=os.environ | {"PYTHONPATH": str(REPO)})
+    assert fresh.stdout.strip() == row.config_hash
+    assert provenance.config_hash({"image_size": (320, 240)}) != row.config_hash
+    import perception.nbv
+
+    monkeypatch.setattr(perception.nbv, "REACH_RADIUS", 0.7)
+    provenance._code_config.cache_clear()
+    try:
+        assert provenance.config_hash({"image_size": SMALL}) != row.config_hash
+    finally:
+        monkeypatch.undo()
+        provenance._code_config.cache_clear()
+
+
+def test_checkpoint_id_covers_weights_and_normalisation(tmp_path):
+    from agents.runners.evaluation import checkpoint_id
+
+    for name in ("weights.safetensors", "normalization.safetensors", "config.json", "provenance.json"):
+        (tmp_path / name).write_text(name)
+    first = checkpoint_id(tmp_path)
+    (tmp_path / "provenance.json").write_text("trained again, same result")
+    assert checkpoint_id(tmp_path) == first
+    (tmp_path / "normalization.safetensors").write_text("other statistics")
+    assert checkpoint_id(tmp_path) != first
+
+
+@pytest.mark.parametrize("column", ["commit", "config_hash"])
+def test_resuming_records_of_another_commit_or_config_is_refused(tmp_path, capsys, column):
+    out = tmp_path / "eval"
+    evaluate("random", {}, objects=(3,), scenes=1, workers=1, out=out, progress=False, image_size=SMALL)
+    path = out / "episodes.csv"
+    episodes = pd.read_csv(path, dtype=str, keep_default_na=False)
+    episodes[column] = "0000000"
+    episodes.to_csv(path, index=False)
+    before = path.read_text()
+    argv = ["eval", "--agent", "random", "--objects", "3", "--scenes", "2", "--workers", "1", "--image-size", "160x120",
+            "--no-progress", "--out", str(out)]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{column} '0000000'" in err and "--allow-mixed" in err
+    assert path.read_text() == before
+    code, _, err = run_cli([*argv, "--allow-mixed"], capsys)
+    assert code == 0, err
+    assert f"mix {column}s 0000000" in err
+    assert sorted(load_episodes(path)[column])[0] == "0000000" and len(load_episodes(path)) == 2
 
 
 @pytest.mark.parametrize("content", [

@@ -85,11 +85,14 @@ def eval_command(
     tau2_unseen: Tau2UnseenOption = None,
     image_size: ImageSizeOption = "640x480",
     progress: Annotated[bool, typer.Option(help="Show a progress bar on stderr.")] = True,
+    allow_mixed: Annotated[bool, typer.Option(help="Add to records made by another commit or env/perception "
+                                                   "configuration (the rows keep theirs).")] = False,
 ) -> None:
     """Play every (object count, scene) pair, appending to OUT/episodes.csv and OUT/steps.csv.
 
     Episodes already in OUT (same agent, objects, scene, suite seed) are skipped: a sweep resumes.
-    An OUT whose records of this agent and suite seed used other weights or options (--tau1, --tau2, ...) is refused.
+    An OUT whose records of this agent and suite seed used other weights or options (--tau1, --tau2, ...) is refused,
+    and so is one whose records came from another commit or configuration, unless --allow-mixed.
     """
     counts = parse_counts(objects)
     size = parse_image_size(image_size)
@@ -99,13 +102,20 @@ def eval_command(
     from rich.table import Table
 
     from agents.runners.evaluation import EvaluationError, evaluate
-    from reports.records import RecordsError
+    from reports.records import RecordsError, load_episodes
 
     try:
         table = evaluate(agent, options, objects=counts, scenes=scenes, suite_seed=suite_seed, workers=workers,
-                         out=out, progress=progress, image_size=size)
+                         out=out, progress=progress, image_size=size, allow_mixed=allow_mixed)
     except (RecordsError, EvaluationError) as error:
         raise typer.BadParameter(str(error)) from None
+    if allow_mixed:
+        recorded = load_episodes(out / "episodes.csv")
+        for column in ("commit", "config_hash"):
+            values = sorted(set(recorded[column]))
+            if len(values) > 1:
+                typer.echo(f"note: the records in {out} mix {column}s {', '.join(v or '(not recorded)' for v in values)}",
+                           err=True)
     view = Table("objects", "episodes", "success %", "mean motions", "efficiency", "eff., failures at limit",
                  title=f"{agent}, suite seed {suite_seed}", caption="efficiency = success % / mean motions")
     for row in table.itertuples(index=False):

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from agents.runners.evaluation import Row, build_agent, options_id, run_episode, weights_id
+from agents.runners.provenance import config_hash, source_commit
 
 PANEL_SIZE = (320, 240)
 """(width, height) of each of the two pictures: a 10-step GIF stays around 1-2 MB."""
@@ -122,7 +123,8 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
     try:
         episode, steps = run_episode(agent, agent.wrap(env), objects, scene, suite_seed,
                                      weights_id(agent, agent_options), observer=observe,
-                                     options=options_id(agent_name, agent_options))
+                                     options=options_id(agent_name, agent_options), commit=source_commit(),
+                                     config=config_hash({"image_size": tuple(image_size)}))
         assert env.scene is not None
         names = {o.object_id: o.name for o in env.scene.objects}
         target_id, max_motions = env.scene.target_id, env.max_motions

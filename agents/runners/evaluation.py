@@ -23,7 +23,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +32,7 @@ import pandas as pd
 
 from agents.common.processes import SINGLE_THREADED, environment
 from agents.registry import agent_class, check_name, make_agent
+from agents.runners.provenance import config_hash, source_commit
 from reports.metrics import metrics
 from reports.records import EPISODE_COLUMNS, STEP_COLUMNS, append_rows, drop_unrecorded_steps, load_episodes, recorded_keys
 
@@ -53,18 +54,26 @@ def episode_seed(objects: int, scene: int, suite_seed: int) -> int:
     return int(np.random.SeedSequence([suite_seed, objects, scene]).generate_state(1)[0])
 
 
-def checkpoint_id(checkpoint: str | Path | None) -> str:
-    """First 12 hex digits of the sha256 of the weights ("" without a checkpoint).
+CHECKPOINT_FILES = ("weights.safetensors", "normalization.safetensors", "config.json")
+"""What a checkpoint folder's id covers: the weights, the normalisation statistics and the network config
+(not `provenance.json` or the optimiser state, which do not change what the agent does)."""
 
-    A file is hashed as it is; a folder by its `weights.safetensors`, or else by all its files and their names.
+
+def checkpoint_id(checkpoint: str | Path | None) -> str:
+    """First 12 hex digits of a sha256 over the checkpoint's files ("" without a checkpoint).
+
+    A checkpoint folder (one with `weights.safetensors`) is hashed by CHECKPOINT_FILES, names included, so
+    new normalisation statistics make a new id; a file is hashed as it is; another folder by all its files.
     """
     if checkpoint is None:
         return ""
     path = Path(checkpoint)
-    if (path / "weights.safetensors").is_file():
-        path = path / "weights.safetensors"
+    if (path / CHECKPOINT_FILES[0]).is_file():
+        files = [path / name for name in CHECKPOINT_FILES if (path / name).is_file()]
+    else:
+        files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
     digest = hashlib.sha256()
-    for file in [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file()):
+    for file in files:
         if file != path:
             digest.update(file.relative_to(path).as_posix().encode())
         with open(file, "rb") as handle:
@@ -120,11 +129,12 @@ def options_id(agent_name: str, options: Mapping[str, Any]) -> str:
 
 
 def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int, checkpoint: str = "",
-                observer: Observer | None = None, options: str = "") -> tuple[Row, list[Row]]:
+                observer: Observer | None = None, options: str = "", commit: str = "",
+                config: str = "") -> tuple[Row, list[Row]]:
     """Play scene (objects, scene, suite_seed) with `agent` on its wrapped `env`; returns (episode row, step rows).
 
-    `checkpoint` and `options` are the row's `weights_id` and `options_id`. `observer(info)` (for demos) is
-    called after the reset and after every motion.
+    `checkpoint` and `options` are the row's `weights_id` and `options_id`, `commit` and `config` its
+    `source_commit` and `config_hash`. `observer(info)` (for demos) is called after the reset and after every motion.
     """
     start = time.perf_counter()
     if hasattr(agent, "begin_episode"):
@@ -153,7 +163,7 @@ def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int,
         "success": bool(info["success"]), "motions": len(steps), "reason": info["reason"],
         "target": first["target_name"], "target_visible_fraction": float(first["target_visible_fraction"]),
         **counts, "wall_time_s": round(time.perf_counter() - start, 3), "checkpoint": checkpoint,
-        "options": options,
+        "options": options, "commit": commit, "config_hash": config,
     }
     return episode, steps
 
@@ -182,6 +192,14 @@ class _Setup:
     checkpoint: str = ""
     options: str = ""
     """`options_id(agent_name, agent_options)`, recorded with every episode."""
+    commit: str = ""
+    """`source_commit()` of the parent process, recorded with every episode."""
+    config: str = ""
+    """`config_hash` of the envs the workers build, recorded with every episode."""
+
+    def env_options(self) -> dict[str, Any]:
+        """What `MechanicalSearchEnv` is built with besides the object count (what `config_hash` covers)."""
+        return {"image_size": self.image_size}
 
 
 class _Runner:
@@ -197,11 +215,12 @@ class _Runner:
 
         if objects not in self.envs:
             self.envs[objects] = MechanicalSearchEnv(num_objects=objects, suite_seed=self.setup.suite_seed,
-                                                     image_size=self.setup.image_size)
+                                                     **self.setup.env_options())
         # Wrap per episode: an agent keeps a handle on the env it last wrapped.
         env = self.agent.wrap(self.envs[objects])
-        return run_episode(self.agent, env, objects, scene, self.setup.suite_seed, self.setup.checkpoint,
-                           options=self.setup.options)
+        setup = self.setup
+        return run_episode(self.agent, env, objects, scene, setup.suite_seed, setup.checkpoint, options=setup.options,
+                           commit=setup.commit, config=setup.config)
 
     def close(self) -> None:
         for env in self.envs.values():
@@ -270,10 +289,11 @@ def _exclusive(out: Path) -> Iterator[None]:
 def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
              objects: Sequence[int] = (5, 10, 15, 20), scenes: int = 100, suite_seed: int = 0,
              workers: int | None = None, out: Path = Path("runs/eval"), progress: bool = True,
-             image_size: tuple[int, int] = (640, 480)) -> pd.DataFrame:
+             image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False) -> pd.DataFrame:
     """Play scenes 0..scenes-1 at each object count, skipping episodes already in `out/episodes.csv`.
 
-    `workers` defaults to the cores available. Returns the sweep's `summary`. Raises UnknownAgentError,
+    `workers` defaults to the cores available. Records of `out` made by another commit or configuration
+    are refused unless `allow_mixed`. Returns the sweep's `summary`. Raises UnknownAgentError,
     RecordsError (a damaged or foreign records file; nothing is written), EvaluationError, or what the
     agent's constructor raises for bad options.
     """
@@ -287,8 +307,12 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     agent = build_agent(agent_name, options)  # bad options fail here, before any worker starts
     setup = _Setup(agent_name, options, suite_seed, tuple(image_size), weights_id(agent, options),
                    options_id(agent_name, options))
+    setup = replace(setup, commit=source_commit(), config=config_hash(setup.env_options()))
     if done:
-        _check_same_agent(load_episodes(episodes_path), setup)
+        recorded = load_episodes(episodes_path)
+        _check_same_agent(recorded, setup)
+        if not allow_mixed:
+            _check_same_code(recorded, setup)
     todo = [(n, s) for n in objects for s in range(scenes) if (agent_name, n, s, suite_seed) not in done]
     if todo:
         out.mkdir(parents=True, exist_ok=True)
@@ -307,6 +331,16 @@ def _check_same_agent(episodes: pd.DataFrame, setup: _Setup) -> None:
         if others:
             raise EvaluationError(f"the records hold {setup.agent_name} episodes of {what} {others[0] or empty!r}, "
                                   f"not {mine_value or empty!r}; use another output folder")
+
+
+def _check_same_code(episodes: pd.DataFrame, setup: _Setup) -> None:
+    """Every row of the folder must come from this commit and configuration (the key has neither)."""
+    for column, what in (("commit", "commit"), ("config", "config_hash")):
+        mine = getattr(setup, column)
+        others = sorted(set(episodes[what]) - {mine})
+        if others:
+            raise EvaluationError(f"the records hold episodes of {what} {others[0] or '(not recorded)'!r}, not {mine!r} "
+                                  "(this code); use another output folder, or --allow-mixed to add to it")
 
 
 def _sweep(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: Any, out: Path,
