@@ -7,7 +7,7 @@ import sys
 
 import typer
 
-from xpgrl_cli import agents_cmd, bench_cmd, calibrate_cmd, demo_cmd, eval_cmd, scene_cmd, train_cmd
+from xpgrl_cli import agents_cmd, bench_cmd, calibrate_cmd, compare_cmd, demo_cmd, eval_cmd, scene_cmd, train_cmd
 
 app = typer.Typer(name="xpgrl", no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
                   help="Mechanical search: XPG-RL and its baselines on one shared PyBullet environment.")
@@ -18,6 +18,7 @@ app.command("calibrate")(calibrate_cmd.calibrate)
 app.command("eval")(eval_cmd.eval_command)
 app.command("demo")(demo_cmd.demo)
 app.command("train")(train_cmd.train)
+app.command("compare")(compare_cmd.compare)
 
 
 def main(argv: list[str] | None = None) -> None:
