@@ -150,6 +150,13 @@ def test_killed_sweep_resumes_without_losing_or_repeating(tmp_path):
     assert len(load_episodes(episodes)) == 7
 
 
+def test_an_object_count_given_twice_is_refused(tmp_path):
+    with pytest.raises(EvaluationError, match="given twice"):
+        evaluate("random", {}, objects=(3, 3), scenes=1, workers=1, out=tmp_path / "eval", progress=False,
+                 image_size=SMALL)
+    assert not (tmp_path / "eval").exists()
+
+
 def test_a_checkpoint_for_an_agent_without_weights_is_refused(tmp_path):
     with pytest.raises(EvaluationError, match="'random' has no weights"):
         evaluate("random", {"checkpoint": tmp_path}, objects=(3,), scenes=1, workers=1, out=tmp_path / "eval",
@@ -301,6 +308,7 @@ def test_eval_cli_prints_the_summary(tmp_path, capsys):
     (["--agent", "fixed-treshold"], "did you mean 'fixed-threshold'"),
     (["--agent", "random", "--objects", "5,x"], "comma-separated"),
     (["--agent", "random", "--objects", "0"], "between 1 and 30"),
+    (["--agent", "random", "--objects", "5,5"], "object count 5 is given twice"),
     (["--agent", "random", "--scenes", "0"], "scenes"),
     (["--agent", "random", "--workers", "0"], "workers"),
     (["--agent", "random", "--suite-seed", "-1"], "suite-seed"),

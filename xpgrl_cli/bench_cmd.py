@@ -31,11 +31,14 @@ def bench(
 
 
 def parse_counts(text: str) -> list[int]:
-    """'5,10,20' -> [5, 10, 20]; each between 1 and 30."""
+    """'5,10,20' -> [5, 10, 20]; each between 1 and 30, none twice."""
     try:
         counts = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
         raise typer.BadParameter(f"object counts must be comma-separated whole numbers, got {text!r}") from None
     if not counts or any(not 1 <= n <= 30 for n in counts):
         raise typer.BadParameter(f"object counts must be between 1 and 30, got {text!r}")
+    twice = sorted({n for n in counts if counts.count(n) > 1})
+    if twice:
+        raise typer.BadParameter(f"object count {twice[0]} is given twice in {text!r}")
     return counts

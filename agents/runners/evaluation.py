@@ -300,6 +300,8 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     check_name(agent_name)
     if not objects or scenes < 1 or (workers is not None and workers < 1):
         raise EvaluationError(f"nothing to evaluate: objects={list(objects)}, scenes={scenes}, workers={workers}")
+    if len(set(objects)) != len(objects):  # each episode would be played, and recorded, twice
+        raise EvaluationError(f"an object count is given twice: objects={list(objects)}")
     out = Path(out)
     episodes_path, steps_path = out / EPISODES_FILE, out / STEPS_FILE
     done = recorded_keys(episodes_path)
