@@ -7,6 +7,7 @@ An empty cell means "no such value" (an agent without thresholds, a motion that 
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -60,10 +61,11 @@ class RecordsError(ValueError):
 
 
 def append_rows(path: Path, rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> None:
-    """Append `rows` (header first if the file is new) in one write, then fsync.
+    """Append `rows` (header first if the file is new) in one write, then fsync; whole rows or none.
 
-    One `write` call on an O_APPEND file is not split by a kill, so a killed process loses at most
-    the rows it had not yet handed over; fsync makes them survive a crash of the machine too.
+    One `write` call on an O_APPEND file is not split by a kill, so a killed process loses at most the
+    rows it had not yet handed over; fsync makes them survive a crash of the machine too. A write that
+    fails part-way (a full disk) is cut back to the file's old end, and raises RecordsError.
     """
     path = Path(path)
     new = not path.exists() or path.stat().st_size == 0
@@ -73,22 +75,33 @@ def append_rows(path: Path, rows: Iterable[Mapping[str, Any]], columns: Sequence
     text = pd.DataFrame(list(rows), columns=list(columns), dtype=object).to_csv(index=False, header=new,
                                                                              lineterminator="\n")
     data = text.encode()
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    except OSError as error:
+        raise RecordsError(f"{path}: cannot write ({error.strerror})") from None
+    end = os.fstat(fd).st_size
     try:
         while data:
             data = data[os.write(fd, data):]
         os.fsync(fd)
+    except OSError as error:
+        os.ftruncate(fd, end)  # no torn row: the file ends where it ended
+        raise RecordsError(f"{path}: cannot write ({error.strerror}); the file is as it was") from None
     finally:
         os.close(fd)
 
 
-def load_episodes(path: Path) -> pd.DataFrame:
-    """`episodes.csv` as typed columns, sorted by episode key; RecordsError if it is not one."""
-    frame = load_records(path, EPISODE_COLUMNS)
+def load_episodes(path: Path, skip_torn: bool = False) -> pd.DataFrame:
+    """`episodes.csv` as typed columns, sorted by episode key; RecordsError if it is not one.
+
+    `skip_torn` leaves out a torn last line (see `drop_torn_line`) instead of refusing the file.
+    """
+    frame = load_records(path, EPISODE_COLUMNS, skip_torn)
     duplicated = frame.duplicated(list(KEY_COLUMNS))
     if duplicated.any():
-        key = tuple(frame.loc[duplicated.idxmax(), list(KEY_COLUMNS)])
-        raise RecordsError(f"{path}: episode {key} is recorded twice")
+        first = int(duplicated.to_numpy().argmax())
+        key = tuple(frame.loc[first, list(KEY_COLUMNS)])
+        raise RecordsError(f"{path}, line {first + 2}: episode {key} is recorded twice")
     return frame.sort_values(list(KEY_COLUMNS), ignore_index=True)
 
 
@@ -97,12 +110,34 @@ def load_steps(path: Path) -> pd.DataFrame:
     return load_records(path, STEP_COLUMNS).sort_values([*KEY_COLUMNS, "step"], ignore_index=True)
 
 
-def recorded_keys(path: Path) -> set[tuple[str, int, int, int]]:
+def recorded_keys(path: Path, skip_torn: bool = False) -> set[tuple[str, int, int, int]]:
     """The (agent, objects, scene, suite_seed) of every episode in `path` (none if it does not exist)."""
     if not Path(path).exists():
         return set()
-    frame = load_episodes(path)
+    frame = load_episodes(path, skip_torn)
     return {(str(a), int(n), int(s), int(seed)) for a, n, s, seed in frame[list(KEY_COLUMNS)].itertuples(index=False)}
+
+
+def drop_torn_line(path: Path, columns: Sequence[str]) -> int | None:
+    """Cut a torn last line (one without its newline: a run stopped while writing it) off a records file.
+
+    Returns its line number, or None if the file ends in a whole row (or does not exist). The file must
+    be a records file with `columns` (RecordsError otherwise), so nothing foreign is cut.
+    """
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0:
+        return None
+    _check_header(path, columns)
+    data = path.read_bytes()
+    if data.endswith(b"\n"):
+        return None
+    keep = data.rfind(b"\n") + 1
+    if keep == 0:
+        raise RecordsError(f"{path}, line 1: the header itself is torn")
+    with open(path, "rb+") as handle:
+        handle.truncate(keep)
+        os.fsync(handle.fileno())
+    return data.count(b"\n", 0, keep) + 1
 
 
 def drop_unrecorded_steps(steps_path: Path, keys: set[tuple[str, int, int, int]]) -> int:
@@ -124,17 +159,21 @@ def drop_unrecorded_steps(steps_path: Path, keys: set[tuple[str, int, int, int]]
 
 
 def _replace(path: Path, raw: pd.DataFrame) -> None:
-    """Write `raw` (text cells) to `path` atomically: a scratch file, fsync, rename."""
+    """Write `raw` (text cells) to `path` atomically: a scratch file, fsync, rename (the file is as it was on failure)."""
     scratch = path.with_name(f".{path.name}.tmp")
-    raw.to_csv(scratch, index=False, lineterminator="\n")
-    with open(scratch, "rb+") as handle:
-        os.fsync(handle.fileno())
-    os.replace(scratch, path)
+    try:
+        raw.to_csv(scratch, index=False, lineterminator="\n")
+        with open(scratch, "rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(scratch, path)
+    except OSError as error:
+        scratch.unlink(missing_ok=True)
+        raise RecordsError(f"{path}: cannot rewrite ({error.strerror}); the file is as it was") from None
 
 
-def load_records(path: Path, columns: Sequence[str]) -> pd.DataFrame:
+def load_records(path: Path, columns: Sequence[str], skip_torn: bool = False) -> pd.DataFrame:
     """Any records file with exactly `columns`, typed; RecordsError on a foreign or damaged file."""
-    return _typed(_read_raw(Path(path), columns), columns, Path(path))
+    return _typed(_read_raw(Path(path), columns, skip_torn), columns, Path(path))
 
 
 def _check_header(path: Path, columns: Sequence[str]) -> list[str]:
@@ -148,13 +187,23 @@ def _check_header(path: Path, columns: Sequence[str]) -> list[str]:
                        f"(header {header[:60]!r})")
 
 
-def _read_raw(path: Path, columns: Sequence[str]) -> pd.DataFrame:
-    """Every cell as text, exactly as written; columns an older file lacks hold their ADDED_COLUMNS value."""
+def _read_raw(path: Path, columns: Sequence[str], skip_torn: bool = False) -> pd.DataFrame:
+    """Every cell as text, exactly as written; columns an older file lacks hold their ADDED_COLUMNS value.
+
+    A torn last line is left out with `skip_torn`, else a RecordsError naming it.
+    """
     if path.stat().st_size == 0:
         return pd.DataFrame(columns=list(columns), dtype=str)
     _check_header(path, columns)
+    data = path.read_bytes()
+    if not data.endswith(b"\n"):
+        if not skip_torn:
+            line = data.count(b"\n") + 1
+            raise RecordsError(f"{path}, line {line}: torn last line (a run stopped while writing it); "
+                               "`xpgrl eval` into this folder drops it")
+        data = data[:data.rfind(b"\n") + 1]
     try:
-        raw = pd.read_csv(path, dtype=str, keep_default_na=False, na_filter=False)
+        raw = pd.read_csv(io.BytesIO(data), dtype=str, keep_default_na=False, na_filter=False)
     except (pd.errors.ParserError, UnicodeDecodeError) as error:
         raise RecordsError(f"{path}: damaged records file ({str(error).strip().splitlines()[-1]})") from None
     for column in columns:
@@ -170,9 +219,9 @@ def _typed(raw: pd.DataFrame, columns: Sequence[str], path: Path) -> pd.DataFram
         try:
             out[column] = _parse(raw[column], kind)
         except (ValueError, TypeError):
-            bad = next(v for v in raw[column] if not _parses(v, kind))
+            row, bad = next((i, v) for i, v in enumerate(raw[column]) if not _parses(v, kind))
             expected = _KIND_NAMES[kind.rstrip("?")]
-            raise RecordsError(f"{path}: column {column!r} holds {bad!r}, not {expected}") from None
+            raise RecordsError(f"{path}, line {row + 2}: column {column!r} holds {bad!r}, not {expected}") from None
     return pd.DataFrame(out, columns=list(columns))
 
 

@@ -164,6 +164,55 @@ def test_a_checkpoint_for_an_agent_without_weights_is_refused(tmp_path):
     assert not (tmp_path / "eval").exists()
 
 
+def test_a_torn_last_line_is_named_then_dropped_on_resume(tmp_path):
+    out = tmp_path / "eval"
+    evaluate("random", {}, objects=(3,), scenes=2, workers=1, out=out, progress=False, image_size=SMALL)
+    episodes, steps = out / "episodes.csv", out / "steps.csv"
+    whole = {path: path.read_bytes() for path in (episodes, steps)}
+    lines = len(whole[episodes].splitlines())
+    with open(episodes, "ab") as handle:  # a run stopped while writing scene 2's row
+        handle.write(b"random,3,2,0,Tr")
+    with open(steps, "ab") as handle:
+        handle.write(b"random,3")
+    with pytest.raises(RecordsError, match=rf"episodes.csv, line {lines + 1}: torn last line"):
+        load_episodes(episodes)
+    notes: list[str] = []
+    evaluate("random", {}, objects=(3,), scenes=3, workers=1, out=out, progress=False, image_size=SMALL,
+             notify=notes.append)
+    assert len(notes) == 2 and "episodes.csv" in notes[0] and f"line {lines + 1}" in notes[0] and "steps.csv" in notes[1]
+    after = load_episodes(episodes)
+    assert sorted(after.scene) == [0, 1, 2]
+    assert episodes.read_bytes().startswith(whole[episodes]) and steps.read_bytes().startswith(whole[steps])
+    check_consistent(after, load_steps(steps))
+
+
+def test_a_write_that_fails_part_way_leaves_the_file_as_it_was(tmp_path, monkeypatch):
+    path = tmp_path / "episodes.csv"
+    row = {c: "" for c in EPISODE_COLUMNS} | {"agent": "random", "objects": 3, "scene": 0, "suite_seed": 0}
+    append_rows(path, [row], EPISODE_COLUMNS)
+    before = path.read_bytes()
+    real_write = os.write
+
+    def disk_full(fd: int, data: bytes) -> int:
+        if len(data) > 10:
+            return real_write(fd, data[:10])  # half a row gets out, then the disk is full
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "write", disk_full)
+    with pytest.raises(RecordsError, match="episodes.csv: cannot write \\(No space left on device\\); the file is as it was"):
+        append_rows(path, [row | {"scene": 1}], EPISODE_COLUMNS)
+    assert path.read_bytes() == before
+
+
+def test_a_bad_cell_names_its_file_and_line(tmp_path):
+    path = tmp_path / "episodes.csv"
+    row = dict(zip(EPISODE_COLUMNS, ["random", 3, 0, 0, True, 1, "target_lifted", "a", 0.5, 1, 0, 0, 0, 0, 1.0, "", "",
+                                     "", ""], strict=True))
+    append_rows(path, [row, row | {"scene": 1, "objects": ""}], EPISODE_COLUMNS)
+    with pytest.raises(RecordsError, match="episodes.csv, line 3: column 'objects' holds ''"):
+        load_episodes(path)
+
+
 def test_resuming_with_other_weights_is_refused(tmp_path):
     out = tmp_path / "eval"
     row = dict(zip(EPISODE_COLUMNS, ["xpgrl", 3, 0, 0, True, 1, "target_lifted", "a", 0.5, 1, 0, 0, 0, 0, 1.0,

@@ -34,7 +34,15 @@ from agents.common.processes import SINGLE_THREADED, environment
 from agents.registry import agent_class, check_name, make_agent
 from agents.runners.provenance import config_hash, source_commit
 from reports.metrics import metrics
-from reports.records import EPISODE_COLUMNS, STEP_COLUMNS, append_rows, drop_unrecorded_steps, load_episodes, recorded_keys
+from reports.records import (
+    EPISODE_COLUMNS,
+    STEP_COLUMNS,
+    append_rows,
+    drop_torn_line,
+    drop_unrecorded_steps,
+    load_episodes,
+    recorded_keys,
+)
 
 EPISODES_FILE = "episodes.csv"
 STEPS_FILE = "steps.csv"
@@ -289,11 +297,13 @@ def _exclusive(out: Path) -> Iterator[None]:
 def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
              objects: Sequence[int] = (5, 10, 15, 20), scenes: int = 100, suite_seed: int = 0,
              workers: int | None = None, out: Path = Path("runs/eval"), progress: bool = True,
-             image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False) -> pd.DataFrame:
+             image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False,
+             notify: Callable[[str], None] = lambda message: print(f"note: {message}", file=sys.stderr)) -> pd.DataFrame:
     """Play scenes 0..scenes-1 at each object count, skipping episodes already in `out/episodes.csv`.
 
     `workers` defaults to the cores available. Records of `out` made by another commit or configuration
-    are refused unless `allow_mixed`. Returns the sweep's `summary`. Raises UnknownAgentError,
+    are refused unless `allow_mixed`. A torn last line (a run stopped while writing it) is dropped before
+    anything is appended, and `notify` is told. Returns the sweep's `summary`. Raises UnknownAgentError,
     RecordsError (a damaged or foreign records file; nothing is written), EvaluationError, or what the
     agent's constructor raises for bad options.
     """
@@ -304,14 +314,14 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
         raise EvaluationError(f"an object count is given twice: objects={list(objects)}")
     out = Path(out)
     episodes_path, steps_path = out / EPISODES_FILE, out / STEPS_FILE
-    done = recorded_keys(episodes_path)
+    done = recorded_keys(episodes_path, skip_torn=True)  # a torn last line is no episode; it goes below
     options = dict(agent_options or {})
     agent = build_agent(agent_name, options)  # bad options fail here, before any worker starts
     setup = _Setup(agent_name, options, suite_seed, tuple(image_size), weights_id(agent, options),
                    options_id(agent_name, options))
     setup = replace(setup, commit=source_commit(), config=config_hash(setup.env_options()))
     if done:
-        recorded = load_episodes(episodes_path)
+        recorded = load_episodes(episodes_path, skip_torn=True)
         _check_same_agent(recorded, setup)
         if not allow_mixed:
             _check_same_code(recorded, setup)
@@ -319,9 +329,13 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     if todo:
         out.mkdir(parents=True, exist_ok=True)
         with _exclusive(out):
+            for path, columns in ((episodes_path, EPISODE_COLUMNS), (steps_path, STEP_COLUMNS)):
+                line = drop_torn_line(path, columns)
+                if line is not None:
+                    notify(f"dropped the torn last line {line} of {path} (a run stopped while writing it)")
             drop_unrecorded_steps(steps_path, done)  # validates steps.csv too
             _sweep(todo, min(workers or len(os.sched_getaffinity(0)), len(todo)), setup, agent, out, progress)
-    return summary(load_episodes(episodes_path), agent_name, objects, scenes, suite_seed)
+    return summary(load_episodes(episodes_path, skip_torn=True), agent_name, objects, scenes, suite_seed)
 
 
 def _check_same_agent(episodes: pd.DataFrame, setup: _Setup) -> None:
