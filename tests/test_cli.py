@@ -144,6 +144,23 @@ def test_unwritable_output_is_refused(tmp_path, capsys):
     assert blocker.read_text() == "keep me"
 
 
+def test_an_output_folder_that_cannot_be_made_is_refused(capsys):
+    code, _, err = run(["scene", "--objects", "3", "--out", "/proc/xpgrl-out"], capsys)
+    assert code == 2 and "cannot write to /proc/xpgrl-out" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_folder_where_an_output_file_goes_moves_nothing(tmp_path, capsys):
+    out = tmp_path / "scene"
+    (out / "rgb.png").mkdir(parents=True)
+    (out / "rgb.png" / "mine.txt").write_text("keep me")
+    (out / "scene.json").write_text("an older run's")
+    code, _, err = run(["scene", "--objects", "3", "--out", str(out)], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "rgb.png is a folder in the way" in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["rgb.png", "scene.json"]  # nothing moved in
+    assert (out / "scene.json").read_text() == "an older run's" and (out / "rgb.png" / "mine.txt").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
+
+
 def test_bad_objects_dir(tmp_path, capsys):
     code, _, err = run(["scene", "--objects", "3", "--objects-dir", str(tmp_path / "nope"),
                         "--out", str(tmp_path / "o")], capsys)

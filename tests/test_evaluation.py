@@ -213,6 +213,48 @@ def test_a_bad_cell_names_its_file_and_line(tmp_path):
         load_episodes(path)
 
 
+def test_a_billion_scenes_are_not_listed_up_front(tmp_path, monkeypatch):
+    from agents.runners import evaluation
+
+    seen: dict[str, object] = {}
+
+    def first_three(todo, total, workers, *rest) -> None:
+        seen.update(kind=type(todo), total=total, first=[next(todo) for _ in range(3)])
+        raise KeyboardInterrupt  # stop here, as Ctrl-C would
+
+    monkeypatch.setattr(evaluation, "_sweep", first_three)
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        evaluate("random", {}, objects=(3, 4), scenes=10**9, workers=1, out=tmp_path, progress=False, image_size=SMALL)
+    assert time.monotonic() - start < 10
+    assert seen["total"] == 2 * 10**9 and seen["first"] == [(3, 0), (3, 1), (3, 2)] and seen["kind"] is not list
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_sweep_cleanly_and_it_resumes(tmp_path):
+    out = tmp_path / "eval"
+    argv = [sys.executable, "-m", "xpgrl_cli", "eval", "--agent", "random", "--objects", "3", "--scenes", "8",
+            "--workers", "2", "--image-size", "160x120", "--no-progress", "--out", str(out)]
+    process = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               env=os.environ | {"PYTHONPATH": str(REPO)})
+    episodes = out / "episodes.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if episodes.exists() and len(episodes.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    time.sleep(1.0)  # a worker left behind would write its traceback now
+    assert process.returncode == 143, err
+    assert "Traceback" not in err and "BrokenPipe" not in err and len(err.strip().splitlines()) == 1, err
+    assert "stopped by SIGTERM" in err
+    before = load_episodes(episodes)
+    assert 1 <= len(before) < 8
+    evaluate("random", {}, objects=(3,), scenes=8, workers=1, out=out, progress=False, image_size=SMALL)
+    check_consistent(load_episodes(episodes), load_steps(out / "steps.csv"))
+
+
 def test_resuming_with_other_weights_is_refused(tmp_path):
     out = tmp_path / "eval"
     row = dict(zip(EPISODE_COLUMNS, ["xpgrl", 3, 0, 0, True, 1, "target_lifted", "a", 0.5, 1, 0, 0, 0, 0, 1.0,

@@ -32,6 +32,10 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(0)
         typer.echo(f"error: {message}", err=True)
         sys.exit(error.exit_code)
+    except OSError as error:  # a full disk, a folder that vanished: one line, not a traceback
+        where = f"{error.filename}: " if error.filename else ""
+        typer.echo(f"error: {where}{error.strerror or error}", err=True)
+        sys.exit(1)
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(130)

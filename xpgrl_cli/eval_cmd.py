@@ -101,7 +101,7 @@ def eval_command(
     from rich.console import Console
     from rich.table import Table
 
-    from agents.runners.evaluation import EvaluationError, evaluate
+    from agents.runners.evaluation import EvaluationError, Stopped, evaluate
     from reports.records import RecordsError, load_episodes
 
     try:
@@ -109,6 +109,9 @@ def eval_command(
                          out=out, progress=progress, image_size=size, allow_mixed=allow_mixed)
     except (RecordsError, EvaluationError) as error:
         raise typer.BadParameter(str(error)) from None
+    except Stopped:
+        typer.echo(f"stopped by SIGTERM; the finished episodes are in {out}: run the same command to resume", err=True)
+        raise typer.Exit(143) from None
     if allow_mixed:
         recorded = load_episodes(out / "episodes.csv")
         for column in ("commit", "config_hash"):

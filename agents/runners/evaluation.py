@@ -20,8 +20,9 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -55,6 +56,10 @@ Observer = Callable[[dict[str, Any]], None]
 
 class EvaluationError(ValueError):
     """A sweep that cannot run as asked (nothing to do, other weights or options in the records, a busy folder)."""
+
+
+class Stopped(Exception):
+    """SIGTERM stopped the sweep; every episode finished before it is recorded."""
 
 
 def episode_seed(objects: int, scene: int, suite_seed: int) -> int:
@@ -255,32 +260,62 @@ def _work(episode: tuple[int, int]) -> tuple[Row, list[Row]]:
     return _WORKER.run(*episode)
 
 
-def _play(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: Any,
+def _play(todo: Iterable[tuple[int, int]], workers: int, setup: _Setup, agent: Any,
           record: Callable[[tuple[Row, list[Row]]], None]) -> None:
     """Play `todo` in this process (one worker) or on `workers` spawned processes, recording results as they come.
 
-    Spawn, not fork: a forked child of a process that has run open3d/OpenMP can deadlock.
+    Spawn, not fork: a forked child of a process that has run open3d/OpenMP can deadlock. SIGTERM raises
+    Stopped here, so the workers are terminated before they could write to a parent that is gone.
     """
-    if workers == 1:
-        runner = _Runner(setup, agent)
+    with _sigterm_stops():
+        if workers == 1:
+            runner = _Runner(setup, agent)
+            try:
+                for objects, scene in todo:
+                    record(runner.run(objects, scene))
+            finally:
+                runner.close()
+            return
+        with environment(**SINGLE_THREADED):
+            pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(setup,))
         try:
-            for objects, scene in todo:
-                record(runner.run(objects, scene))
+            for result in pool.imap_unordered(_work, todo):
+                record(result)
+        except BaseException:  # an error, Ctrl-C, SIGTERM: stop now, keeping what is recorded
+            pool.terminate()
+            raise
+        else:
+            pool.close()
         finally:
-            runner.close()
+            pool.join()
+
+
+@contextmanager
+def _sigterm_stops() -> Iterator[None]:
+    """SIGTERM raises Stopped in the main thread while the block runs (other threads cannot set handlers)."""
+    def stop(signum: int, frame: Any) -> None:
+        raise Stopped("stopped by SIGTERM")
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
         return
-    with environment(**SINGLE_THREADED):
-        pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(setup,))
+
+    previous = signal.signal(signal.SIGTERM, stop)
     try:
-        for result in pool.imap_unordered(_work, todo):
-            record(result)
-    except BaseException:  # an error, Ctrl-C: stop now, keeping what is recorded
-        pool.terminate()
-        raise
-    else:
-        pool.close()
+        yield
     finally:
-        pool.join()
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGTERM and SIGINT while the block runs (delivered right after), so a row is not cut by Stopped."""
+    held = {signal.SIGTERM, signal.SIGINT}
+    signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
 
 @contextmanager
@@ -325,8 +360,11 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
         _check_same_agent(recorded, setup)
         if not allow_mixed:
             _check_same_code(recorded, setup)
-    todo = [(n, s) for n in objects for s in range(scenes) if (agent_name, n, s, suite_seed) not in done]
-    if todo:
+    # Lazily: --scenes may be far more than fit in memory as a list.
+    todo = ((n, s) for n in objects for s in range(scenes) if (agent_name, n, s, suite_seed) not in done)
+    remaining = len(objects) * scenes - sum(a == agent_name and seed == suite_seed and n in objects and s < scenes
+                                            for a, n, s, seed in done)
+    if remaining:
         out.mkdir(parents=True, exist_ok=True)
         with _exclusive(out):
             for path, columns in ((episodes_path, EPISODE_COLUMNS), (steps_path, STEP_COLUMNS)):
@@ -334,7 +372,7 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
                 if line is not None:
                     notify(f"dropped the torn last line {line} of {path} (a run stopped while writing it)")
             drop_unrecorded_steps(steps_path, done)  # validates steps.csv too
-            _sweep(todo, min(workers or len(os.sched_getaffinity(0)), len(todo)), setup, agent, out, progress)
+            _sweep(todo, remaining, min(workers or len(os.sched_getaffinity(0)), remaining), setup, agent, out, progress)
     return summary(load_episodes(episodes_path, skip_torn=True), agent_name, objects, scenes, suite_seed)
 
 
@@ -359,19 +397,20 @@ def _check_same_code(episodes: pd.DataFrame, setup: _Setup) -> None:
                                   "(this code); use another output folder, or --allow-mixed to add to it")
 
 
-def _sweep(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: Any, out: Path,
+def _sweep(todo: Iterable[tuple[int, int]], total: int, workers: int, setup: _Setup, agent: Any, out: Path,
            progress: bool) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=Console(stderr=True), disable=not progress) as bar:
-        task = bar.add_task(f"{setup.agent_name} ({workers} worker{'s' if workers > 1 else ''})", total=len(todo))
+        task = bar.add_task(f"{setup.agent_name} ({workers} worker{'s' if workers > 1 else ''})", total=total)
 
         def record(result: tuple[Row, list[Row]]) -> None:
             episode, steps = result
-            append_rows(out / STEPS_FILE, steps, STEP_COLUMNS)  # steps first: orphans are dropped on resume
-            append_rows(out / EPISODES_FILE, [episode], EPISODE_COLUMNS)
+            with _signals_held():
+                append_rows(out / STEPS_FILE, steps, STEP_COLUMNS)  # steps first: orphans are dropped on resume
+                append_rows(out / EPISODES_FILE, [episode], EPISODE_COLUMNS)
             bar.advance(task)
 
         _play(todo, workers, setup, agent, record)
