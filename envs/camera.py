@@ -13,6 +13,7 @@ import numpy as np
 import open3d as o3d
 import pybullet
 
+from envs.meshes import collision_triangles
 from envs.simulation import Simulation
 from perception.frame import BACKGROUND_ID, CameraIntrinsics, Frame
 from perception.raycast import MeshInstance, render
@@ -29,8 +30,11 @@ class LocalMesh:
     color: tuple[float, float, float]
 
 
-def _primitive_mesh(geom_type: int, dims: tuple, filename: bytes) -> o3d.geometry.TriangleMesh:
-    """One collision shape as an open3d mesh centred on its own frame."""
+def _primitive_mesh(geom_type: int, dims: tuple, filename: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """One collision shape as (vertices, triangles) centred on its own frame; a mesh as PyBullet's hulls of it."""
+    if geom_type == pybullet.GEOM_MESH:
+        vertices, triangles = collision_triangles(filename.decode())
+        return vertices * np.asarray(dims[:3]), triangles
     if geom_type == pybullet.GEOM_BOX:
         mesh = o3d.geometry.TriangleMesh.create_box(*dims[:3])
         mesh.translate(-0.5 * np.asarray(dims[:3]))
@@ -43,28 +47,33 @@ def _primitive_mesh(geom_type: int, dims: tuple, filename: bytes) -> o3d.geometr
         mesh = o3d.geometry.TriangleMesh.create_cylinder(radius, length, resolution=16)
         for z in (-length / 2, length / 2):
             mesh += o3d.geometry.TriangleMesh.create_sphere(radius, resolution=8).translate([0, 0, z])
-    elif geom_type == pybullet.GEOM_MESH:
-        mesh = o3d.io.read_triangle_mesh(filename.decode())
-        mesh.vertices = o3d.utility.Vector3dVector(np.asarray(mesh.vertices) * np.asarray(dims[:3]))
     else:
         raise ValueError(f"unsupported collision geometry type {geom_type}")
-    return mesh
+    return np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+
+
+UNKNOWN_FILE = b"unknown_file"
+"""What PyBullet reports as the file of a collision mesh made by `createCollisionShape`."""
 
 
 def link_mesh(sim: Simulation, body: int, link: int = -1) -> LocalMesh:
     """Triangles of one link's collision shapes, expressed in the link's inertial frame.
 
-    Primitive shapes come from the collision data (what grasps touch). Mesh shapes come from the
-    visual data, because PyBullet reports collision meshes as 'unknown_file'; visual frames are
-    relative to the link frame, so they are moved into the inertial frame first.
+    Everything comes from the collision data (what grasps touch), a mesh as the convex hull of each of its
+    groups, as PyBullet collides with it. A mesh made by `createCollisionShape` is reported as
+    'unknown_file'; its file is then the visual shape's (`envs.objects` makes both from one file), whose
+    frame is relative to the link frame, so it is moved into the inertial frame first.
     """
     c = sim.client
     visuals = [v for v in c.getVisualShapeData(body) if v[1] == link]
-    parts: list[tuple[o3d.geometry.TriangleMesh, tuple, tuple]] = []
+    parts: list[tuple[tuple[np.ndarray, np.ndarray], tuple, tuple]] = []
+    unnamed_mesh = False
     for shape in c.getCollisionShapeData(body, link):
-        if shape[2] != pybullet.GEOM_MESH:
+        if shape[2] == pybullet.GEOM_MESH and shape[4] == UNKNOWN_FILE:
+            unnamed_mesh = True
+        else:
             parts.append((_primitive_mesh(shape[2], shape[3], shape[4]), shape[5], shape[6]))
-    if any(shape[2] == pybullet.GEOM_MESH for shape in c.getCollisionShapeData(body, link)):
+    if unnamed_mesh:
         inertial_pos, inertial_orn = c.getDynamicsInfo(body, link)[3:5]
         link_in_inertial = c.invertTransform(inertial_pos, inertial_orn)
         for v in visuals:
@@ -72,11 +81,11 @@ def link_mesh(sim: Simulation, body: int, link: int = -1) -> LocalMesh:
                 pos, orn = c.multiplyTransforms(*link_in_inertial, v[5], v[6])
                 parts.append((_primitive_mesh(v[2], v[3], v[4]), pos, orn))
     vertices, triangles, offset = [], [], 0
-    for mesh, pos, orn in parts:
+    for (mesh_vertices, mesh_triangles), pos, orn in parts:
         rot = np.asarray(pybullet.getMatrixFromQuaternion(orn)).reshape(3, 3)
-        verts = np.asarray(mesh.vertices) @ rot.T + np.asarray(pos)
+        verts = mesh_vertices @ rot.T + np.asarray(pos)
         vertices.append(verts)
-        triangles.append(np.asarray(mesh.triangles) + offset)
+        triangles.append(mesh_triangles + offset)
         offset += len(verts)
     colour = tuple(float(x) for x in (visuals[0][7][:3] if visuals else (0.7, 0.7, 0.7)))
     return LocalMesh(np.concatenate(vertices).astype(np.float32), np.concatenate(triangles).astype(np.uint32),

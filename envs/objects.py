@@ -21,9 +21,13 @@ Conventions:
 from __future__ import annotations
 
 import colorsys
+import copy
 import hashlib
 import json
+import logging
 import math
+import os
+import tempfile
 import weakref
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -35,9 +39,14 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from envs.meshes import MeshError, read_mesh
+from envs.simulation import quiet_stdout
+
 PART_KINDS = ("box", "cylinder", "sphere", "capsule")
 MESH_SUFFIXES = (".obj", ".stl")
 URDF_SUFFIX = ".urdf"
+MODEL_URDF = "model.urdf"
+"""The URDF of a folder-per-object entry (the PyBullet YCB packs' layout)."""
 SIDECAR_KEYS = ("mass", "scale", "rgba")
 
 USER_DENSITY = 500.0
@@ -51,6 +60,7 @@ ROLLING_FRICTION = 0.001
 SPINNING_FRICTION = 0.001
 
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
+_log = logging.getLogger(__name__)
 
 
 class ObjectCatalogueError(ValueError):
@@ -300,28 +310,13 @@ def _one_line(error: BaseException | str) -> str:
     return " ".join(str(error).split())
 
 
-def _check_stl(path: Path) -> None:
-    """Refuse ASCII STL: PyBullet 3.2 crashes the whole process (segfault) when it reads one."""
-    with path.open("rb") as f:
-        head = f.read(84)
-    count = int.from_bytes(head[80:84], "little") if len(head) == 84 else -1
-    if path.stat().st_size != 84 + 50 * count:
-        raise ObjectCatalogueError(f"{path}: not a binary STL (PyBullet cannot read ASCII STL); "
-                                   "save it as binary STL or OBJ")
-
-
 @lru_cache(maxsize=256)
 def _mesh_bounds(path: Path, stamp: tuple[int, int]) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Bounding box of a mesh file, cached per (path, (mtime, size)) so an edited file is read again."""
-    import open3d as o3d  # only user meshes need it, and importing it costs about a second
-
-    if path.suffix.lower() == ".stl":
-        _check_stl(path)
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        mesh = o3d.io.read_triangle_mesh(str(path))
-    if len(mesh.triangles) == 0:
-        raise ObjectCatalogueError(f"{path}: no triangles could be read from this mesh")
-    vertices = np.asarray(mesh.vertices)
+    try:
+        vertices = read_mesh(path).vertices
+    except MeshError as error:
+        raise ObjectCatalogueError(str(error)) from None
     return tuple(vertices.min(axis=0)), tuple(vertices.max(axis=0))
 
 
@@ -363,8 +358,8 @@ def _read_sidecar(path: Path) -> dict:
     return data
 
 
-def _parse_urdf(path: Path) -> tuple[float | None, set[Path]]:
-    """Check a URDF has exactly one link; return its declared mass (if any) and the mesh files it uses."""
+def _parse_urdf(path: Path) -> tuple[ET.Element, float | None]:
+    """A URDF's tree, checked to have exactly one link, and its declared mass (if any)."""
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as e:
@@ -378,31 +373,110 @@ def _parse_urdf(path: Path) -> tuple[float | None, set[Path]]:
         declared = float(mass.get("value")) if mass is not None else None
     except (TypeError, ValueError):
         raise ObjectCatalogueError(f"{path}: <mass> needs a numeric value") from None
-    meshes = {(path.parent / m.get("filename")).resolve() for m in root.iter("mesh")
-              if m.get("filename") and "://" not in m.get("filename")}
-    for mesh in meshes:
-        if mesh.suffix.lower() == ".stl" and mesh.is_file():
-            _check_stl(mesh)
-    return declared, meshes
+    return root, declared
+
+
+def _mesh_file(urdf: Path, mesh: ET.Element) -> Path | None:
+    """The file a URDF <mesh> names, relative to the URDF's folder (None for package:// and other URLs)."""
+    name = mesh.get("filename") or ""
+    return None if not name or "://" in name else (urdf.resolve().parent / name).resolve()
+
+
+def _urdf_meshes(path: Path) -> set[Path]:
+    """The mesh files a URDF uses (so they are not taken for objects of their own)."""
+    root, _ = _parse_urdf(path)
+    return {file for mesh in root.iter("mesh") if (file := _mesh_file(path, mesh)) is not None}
+
+
+PREPARED_URDFS = Path(tempfile.gettempdir()) / "xpgrl-urdf"
+"""Where `prepared_urdf` writes the URDFs PyBullet loads (named by a hash of their text)."""
+
+
+@lru_cache(maxsize=256)
+def _prepared(path: Path, stamp: tuple[int, int]) -> Path:
+    root, _ = _parse_urdf(path)
+    link = root.find("link")
+    collisions = [c for c in link.findall("collision") if c.find("geometry") is not None]
+    for collision in collisions:
+        for mesh in collision.iter("mesh"):
+            file = _mesh_file(path, mesh)
+            if file is None:
+                continue
+            if not file.is_file():
+                raise ObjectCatalogueError(f"{path}: its collision mesh {mesh.get('filename')} is missing")
+            try:
+                read_mesh(file)  # what the camera draws must be readable, and not empty
+            except MeshError as error:
+                raise ObjectCatalogueError(f"{path}: collision mesh {error}") from None
+            mesh.set("filename", str(file))
+    for visual in link.findall("visual"):
+        meshes = list(visual.iter("mesh"))
+        missing = [m.get("filename") for m in meshes if (f := _mesh_file(path, m)) is not None and not _drawable(f)]
+        for mesh in meshes:
+            if (file := _mesh_file(path, mesh)) is not None:
+                mesh.set("filename", str(file))
+        if missing:
+            if not collisions:
+                raise ObjectCatalogueError(f"{path}: visual mesh {missing[0]} is missing and there is no collision shape")
+            _log.warning("%s: visual mesh %s is missing or unreadable; drawing its collision mesh instead", path, missing[0])
+            visual.remove(visual.find("geometry"))
+            visual.append(copy.deepcopy(collisions[0].find("geometry")))
+    text = ET.tostring(root, encoding="unicode")
+    prepared = PREPARED_URDFS / f"{hashlib.sha256(text.encode()).hexdigest()[:16]}.urdf"
+    if not prepared.is_file():
+        PREPARED_URDFS.mkdir(parents=True, exist_ok=True)
+        scratch = prepared.with_name(f".{prepared.name}.{os.getpid()}")
+        scratch.write_text(text)
+        os.replace(scratch, prepared)  # other processes may prepare the same file at the same time
+    return prepared
+
+
+def _drawable(mesh: Path) -> bool:
+    """Whether PyBullet can read a visual mesh file without crashing (an ASCII STL makes it segfault)."""
+    if not mesh.is_file():
+        return False
+    if mesh.suffix.lower() != ".stl":
+        return True
+    try:
+        read_mesh(mesh)
+    except MeshError:
+        return False
+    return True
+
+
+def prepared_urdf(path: Path) -> Path:
+    """The URDF PyBullet should load for `path`: mesh files by absolute path, a missing visual mesh
+    replaced by the collision geometry (with a warning), a missing or unreadable collision mesh refused."""
+    stat = path.stat()
+    return _prepared(path.resolve(), (stat.st_mtime_ns, stat.st_size))
+
+
+def _load_urdf(client: bullet_client.BulletClient, path: Path, scale: float) -> int:
+    """loadURDF of the prepared `path`, PyBullet's own messages silenced; ObjectCatalogueError if it fails."""
+    prepared = prepared_urdf(path)
+    try:
+        with quiet_stdout():
+            return client.loadURDF(str(prepared), globalScaling=scale)
+    except pybullet.error as e:
+        raise ObjectCatalogueError(f"{path}: PyBullet cannot load this URDF ({_one_line(e)})") from None
 
 
 def _urdf_extents(path: Path, scale: float) -> np.ndarray:
     """Bounding-box extents of a URDF as PyBullet loads it (in a throwaway client)."""
-    client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+    with quiet_stdout():
+        client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
     try:
-        lo, hi = client.getAABB(client.loadURDF(str(path), globalScaling=scale))
-    except pybullet.error as e:
-        raise ObjectCatalogueError(f"{path}: PyBullet cannot load this URDF ({_one_line(e)})") from None
+        lo, hi = client.getAABB(_load_urdf(client, path, scale))
     finally:
         client.disconnect()
     return np.asarray(hi) - np.asarray(lo)
 
 
-def _user_spec(path: Path) -> ObjectSpec:
+def _user_spec(name: str, path: Path) -> ObjectSpec:
     side = _read_sidecar(path)
     scale = float(side.get("scale", 1.0))
     if path.suffix.lower() == URDF_SUFFIX:
-        declared, _ = _parse_urdf(path)
+        _, declared = _parse_urdf(path)
         extents = _urdf_extents(path, scale)
         source = {"urdf_path": path}
     else:
@@ -417,37 +491,54 @@ def _user_spec(path: Path) -> ObjectSpec:
             f"{path}: bounding-box diagonal {100 * diagonal:.1f} cm after scale {scale:g} is outside "
             f"{100 * USER_DIAGONAL_RANGE[0]:.0f}-{100 * USER_DIAGONAL_RANGE[1]:.0f} cm; "
             "fix the units or set \"scale\" in a sidecar .json")
-    rgba = tuple(side["rgba"]) if "rgba" in side else _default_rgba(path.stem)
-    return ObjectSpec(path.stem, float(mass), rgba, scale=scale, **source)
+    rgba = tuple(side["rgba"]) if "rgba" in side else _default_rgba(name)
+    return ObjectSpec(name, float(mass), rgba, scale=scale, **source)
+
+
+def _object_folder_urdf(folder: Path) -> Path | None:
+    """The URDF of a folder-per-object entry: its `model.urdf`, or its only .urdf (None without any)."""
+    if (folder / MODEL_URDF).is_file():
+        return folder / MODEL_URDF
+    urdfs = sorted(f for f in folder.iterdir() if f.is_file() and f.suffix.lower() == URDF_SUFFIX)
+    if len(urdfs) > 1:
+        raise ObjectCatalogueError(f"{folder}: holds {len(urdfs)} URDFs and no {MODEL_URDF}; keep one per object folder")
+    return urdfs[0] if urdfs else None
 
 
 def load_objects_dir(path: str | Path) -> dict[str, ObjectSpec]:
-    """Objects from a folder of .obj, .stl and single-link .urdf files, named by file stem, sorted by name.
+    """Objects from a folder, sorted by name; two layouts, which may be mixed:
 
-    A sidecar `<stem>.json` may set "mass" (kg, default: 500 kg/m^3 times the bounding-box volume,
-    clipped to 0.02-1.5 kg; a URDF's own <mass> if it declares one), "scale" (default 1) and "rgba".
-    Mesh files a URDF in the folder refers to are part of that URDF, not objects of their own.
-    Collision geometry of a mesh is its convex hull (one hull per OBJ `o` group): decompose concave
-    meshes beforehand (V-HACD, CoACD) into one OBJ with a group per convex piece. PyBullet's own
-    V-HACD is not run here: it takes over ten seconds for a small mesh.
+    - files: .obj, .stl and single-link .urdf files, each an object named by its file stem;
+    - one folder per object (the PyBullet YCB packs): `<name>/model.urdf` (or the folder's only .urdf) with
+      its meshes beside it, named by the folder. Folders without a URDF are ignored.
+
+    A sidecar `<stem>.json` next to an object file or URDF may set "mass" (kg, default: a URDF's own <mass>,
+    else 500 kg/m^3 times the bounding-box volume, clipped to 0.02-1.5 kg), "scale" (default 1) and "rgba".
+    Mesh files a URDF in the folder refers to are part of that URDF, not objects of their own. A URDF whose
+    visual mesh is missing is drawn with its collision mesh (a warning); a missing or empty collision mesh
+    is refused. Collision geometry of a mesh is the convex hull of each OBJ `o`/`g` group: decompose concave
+    meshes beforehand (V-HACD, CoACD) into one OBJ with a group per convex piece. PyBullet's own V-HACD
+    is not run here: it takes over ten seconds for a small mesh.
     """
     folder = Path(path).expanduser()
     if not folder.exists():
         raise ObjectCatalogueError(f"{folder}: objects folder does not exist")
     if not folder.is_dir():
         raise ObjectCatalogueError(f"{folder}: is not a folder")
-    files = sorted(f.resolve() for f in folder.iterdir() if f.is_file() and not f.name.startswith(".")
-                   and f.suffix.lower() in (*MESH_SUFFIXES, URDF_SUFFIX))
-    used_by_urdf = set().union(*(_parse_urdf(f)[1] for f in files if f.suffix.lower() == URDF_SUFFIX))
-    files = [f for f in files if f not in used_by_urdf]
-    if not files:
-        raise ObjectCatalogueError(f"{folder}: holds no .obj, .stl or .urdf files")
+    visible = sorted(f for f in folder.iterdir() if not f.name.startswith("."))
+    # Named by the entry itself, not what a symlink points to (the packs' URDFs are all "model.urdf").
+    entries = [(f.stem, f) for f in visible if f.is_file() and f.suffix.lower() in (*MESH_SUFFIXES, URDF_SUFFIX)]
+    used_by_urdf = set().union(*(_urdf_meshes(f) for _, f in entries if f.suffix.lower() == URDF_SUFFIX))
+    entries = [(name, f) for name, f in entries if f.resolve() not in used_by_urdf]
+    entries += [(d.name, urdf) for d in visible if d.is_dir() and (urdf := _object_folder_urdf(d)) is not None]
+    if not entries:
+        raise ObjectCatalogueError(f"{folder}: holds no .obj, .stl or .urdf files, nor folders with a model.urdf")
     specs: dict[str, ObjectSpec] = {}
-    for f in files:
-        if f.stem in specs:
-            other = specs[f.stem].mesh_path or specs[f.stem].urdf_path
-            raise ObjectCatalogueError(f"{f}: duplicate object name {f.stem!r} (also {other.name})")
-        specs[f.stem] = _user_spec(f)
+    for name, f in entries:
+        if name in specs:
+            other = specs[name].mesh_path or specs[name].urdf_path
+            raise ObjectCatalogueError(f"{f}: duplicate object name {name!r} (also {other})")
+        specs[name] = _user_spec(name, f)
     return dict(sorted(specs.items()))
 
 
@@ -490,10 +581,11 @@ def _mesh_shapes(client: bullet_client.BulletClient, spec: ObjectSpec) -> tuple[
     offset = list(-(lo + hi) / 2 * spec.scale)  # puts the bounding-box centre at the body origin
     scale = [spec.scale] * 3
     try:
-        collision = client.createCollisionShape(pybullet.GEOM_MESH, fileName=str(path), meshScale=scale,
-                                                collisionFramePosition=offset)
-        visual = client.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), meshScale=scale,
-                                          visualFramePosition=offset)
+        with quiet_stdout():
+            collision = client.createCollisionShape(pybullet.GEOM_MESH, fileName=str(path), meshScale=scale,
+                                                    collisionFramePosition=offset)
+            visual = client.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), meshScale=scale,
+                                              visualFramePosition=offset)
     except pybullet.error as e:
         raise ObjectCatalogueError(f"{path}: PyBullet cannot make a shape from this mesh "
                                    f"({_one_line(e)})") from None
@@ -513,14 +605,8 @@ def _spawn_urdf(client: bullet_client.BulletClient, spec: ObjectSpec, position: 
     The base frame stays the URDF's own (PyBullet reports its inertial frame), and loadURDF makes
     fresh shapes on every call: URDF objects are not cached.
     """
-    path = spec.urdf_path.resolve()
-    try:
-        body = client.loadURDF(str(path), globalScaling=spec.scale)
-    except pybullet.error as e:
-        raise ObjectCatalogueError(f"{path}: PyBullet cannot load this URDF ({_one_line(e)})") from None
-    if client.getNumJoints(body) > 0:
-        client.removeBody(body)
-        raise ObjectCatalogueError(f"{path}: has more than one link; articulated objects are not supported")
+    path = spec.urdf_path
+    body = _load_urdf(client, path, spec.scale)  # checked to have one link before PyBullet sees it
     lo, hi = client.getAABB(body)
     base_pos, base_orn = client.getBasePositionAndOrientation(body)
     to_base = np.asarray(base_pos) - (np.asarray(lo) + np.asarray(hi)) / 2

@@ -14,7 +14,7 @@ import numpy as np
 
 
 @contextmanager
-def _quiet_stdout() -> Iterator[None]:
+def quiet_stdout() -> Iterator[None]:
     """Silence what PyBullet's C code prints ('pybullet build time' on stderr, 'argv[0]=' on stdout)."""
     sys.stdout.flush()
     sys.stderr.flush()
@@ -31,7 +31,7 @@ def _quiet_stdout() -> Iterator[None]:
             os.close(copy)
 
 
-with _quiet_stdout():
+with quiet_stdout():
     import pybullet
     from pybullet_utils import bullet_client
 
@@ -62,7 +62,7 @@ class Simulation:
     """Owns a DIRECT-mode BulletClient, so several simulations live in one process without sharing state."""
 
     def __init__(self) -> None:
-        with _quiet_stdout():
+        with quiet_stdout():
             self.client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         # Disconnect at exit, before interpreter teardown makes BulletClient.__del__ fail noisily.
         self._finalizer = weakref.finalize(self, _disconnect, self.client)

@@ -161,10 +161,35 @@ def test_a_folder_where_an_output_file_goes_moves_nothing(tmp_path, capsys):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
 
 
-def test_bad_objects_dir(tmp_path, capsys):
-    code, _, err = run(["scene", "--objects", "3", "--objects-dir", str(tmp_path / "nope"),
+@pytest.mark.parametrize("command", [["scene"], ["eval", "--agent", "random"], ["demo", "--agent", "random"],
+                                     ["calibrate"], ["train", "--agent", "xpgrl"]])
+def test_every_command_takes_objects_dir_and_refuses_a_bad_one(tmp_path, capsys, command):
+    (tmp_path / "empty").mkdir()
+    code, _, err = run([*command, "--objects", "3", "--objects-dir", str(tmp_path / "empty"),
                         "--out", str(tmp_path / "o")], capsys)
-    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "holds no .obj" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_eval_on_a_folder_per_object_pack(tmp_path, capsys, caplog):
+    from object_packs import write_pack
+
+    from reports.records import load_episodes
+
+    pack = write_pack(tmp_path / "ycb")
+    argv = ["eval", "--agent", "fixed-threshold", "--objects", "3", "--scenes", "1", "--workers", "1",
+            "--image-size", "160x120", "--no-progress"]
+    code, out, err = run([*argv, "--objects-dir", str(pack), "--out", str(tmp_path / "pack")], capsys)
+    assert code == 0, err
+    assert [r.getMessage() for r in caplog.records if r.levelname == "WARNING"] == [
+        f"{pack / 'YcbNoVisual' / 'model.urdf'}: visual mesh textured_simple.obj is missing or unreadable; "
+        "drawing its collision mesh instead"]
+    assert "b3Warning" not in out and "b3Error" not in out
+    row = load_episodes(tmp_path / "pack" / "episodes.csv").iloc[0]
+    assert row.target in ("YcbBox", "YcbNoVisual")
+    code, _, err = run([*argv, "--out", str(tmp_path / "builtin")], capsys)
+    assert code == 0, err
+    assert load_episodes(tmp_path / "builtin" / "episodes.csv").config_hash.iloc[0] != row.config_hash
 
 
 def test_python_dash_m_runs():

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pybullet
 import pytest
+from object_packs import QUAD_BOX_OBJ, pack_urdf, write_pack
 from pybullet_utils import bullet_client
 
 from envs.objects import ObjectCatalogueError, ObjectSpec, builtin_catalogue, clear_shape_cache, load_objects_dir, spawn
@@ -194,7 +195,7 @@ def test_user_mesh_shapes_are_cached(client, user_dir, monkeypatch):
 
 
 def _write(folder: Path, files: dict[str, str | bytes]) -> Path:
-    folder.mkdir(exist_ok=True)
+    folder.mkdir(parents=True, exist_ok=True)
     for name, content in files.items():
         (folder / name).write_bytes(content if isinstance(content, bytes) else content.encode())
     return folder
@@ -251,7 +252,7 @@ def test_binary_stl_loads_and_meshes_used_by_a_urdf_are_not_objects(client, tmp_
 def test_spawn_rejects_a_multi_link_urdf(client, tmp_path):
     path = tmp_path / "arm.urdf"
     path.write_text(_urdf(2))
-    with pytest.raises(ObjectCatalogueError, match="more than one link"):
+    with pytest.raises(ObjectCatalogueError, match="exactly one <link>"):
         spawn(client, ObjectSpec("arm", 0.1, (1, 1, 1, 1), urdf_path=path), (0.0, 0.0, 0.1))
     assert client.getNumBodies() == 1  # only the plane: the rejected body was removed
 
@@ -261,3 +262,64 @@ def test_spec_needs_exactly_one_source():
         ObjectSpec("nothing", 0.1, (1, 1, 1, 1))
     with pytest.raises(ObjectCatalogueError):
         ObjectSpec("both", 0.1, (1, 1, 1, 1), parts=CATALOGUE["apple"].parts, mesh_path=Path("a.obj"))
+
+
+# Folder-per-object packs (the PyBullet YCB layout).
+@pytest.fixture
+def pack(tmp_path: Path) -> Path:
+    return write_pack(tmp_path / "ycb")
+
+
+def test_quad_faces_are_triangulated():
+    from envs.meshes import read_obj
+
+    path = Path(__file__).with_name("quads.obj")
+    try:
+        path.write_text(QUAD_BOX_OBJ)
+        mesh = read_obj(path)
+    finally:
+        path.unlink()
+    assert mesh.vertices.shape == (8, 3) and mesh.triangles.shape == (12, 3) and set(mesh.triangles.ravel()) == set(range(8))
+
+
+def test_a_folder_per_object_pack_loads_spawns_and_is_drawn(client, pack, caplog, capfd):
+    from envs.camera import link_mesh
+
+    with caplog.at_level("WARNING", logger="envs.objects"):
+        specs = load_objects_dir(pack)
+    assert list(specs) == ["YcbBox", "YcbNoVisual"]  # named by folder, not "model"
+    assert [r.getMessage() for r in caplog.records if "textured_simple.obj" in r.getMessage()], caplog.text
+    assert not [r for r in caplog.records if "YcbBox" in r.getMessage()]
+
+    class Sim:  # link_mesh needs only the client
+        pass
+
+    sim = Sim()
+    sim.client = client
+    for spec in specs.values():
+        assert spec.mass == pytest.approx(0.1)
+        body = spawn(client, spec, (0.0, 0.0, 0.2))
+        assert np.allclose(_extents(client, body), (0.05, 0.06, 0.04), atol=0.007), spec.name
+        mesh = link_mesh(sim, body)  # what the raycast camera draws: the collision mesh PyBullet loaded
+        assert np.allclose(np.ptp(mesh.vertices, axis=0), (0.05, 0.06, 0.04), atol=1e-6), spec.name
+    assert capfd.readouterr().out == ""  # PyBullet's own messages stay off stdout
+
+
+def test_symlinked_urdfs_are_named_by_the_link(pack, tmp_path):
+    links = tmp_path / "links"
+    links.mkdir()
+    (links / "box.urdf").symlink_to(pack / "YcbBox" / "model.urdf")
+    (links / "other_box.urdf").symlink_to(pack / "YcbNoVisual" / "model.urdf")
+    assert list(load_objects_dir(links)) == ["box", "other_box"]
+
+
+@pytest.mark.parametrize("files, message", [
+    ({"model.urdf": pack_urdf("collision.obj"), "collision.obj": "o empty\nv 0 0 0\n"}, "no triangles"),
+    ({"model.urdf": pack_urdf("textured.obj", "gone.obj"), "textured.obj": QUAD_BOX_OBJ}, "collision mesh gone.obj is missing"),
+    ({"a.urdf": pack_urdf("c.obj", "c.obj"), "b.urdf": pack_urdf("c.obj", "c.obj"), "c.obj": QUAD_BOX_OBJ}, "2 URDFs"),
+])
+def test_bad_pack_entries_are_one_line_errors(tmp_path, files, message):
+    _write(tmp_path / "pack" / "Thing", files)
+    with pytest.raises(ObjectCatalogueError) as info:
+        load_objects_dir(tmp_path / "pack")
+    assert message in str(info.value) and "\n" not in str(info.value) and "Thing" in str(info.value)

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import staged_output, writable_dir
+from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, staged_output, writable_dir
 
 
 def calibrate(
@@ -17,23 +17,27 @@ def calibrate(
     objects: Annotated[str, typer.Option(help="Comma-separated object counts the scenes cycle through.")] = "5,10,15,20",
     per_scene: Annotated[int, typer.Option(help="Objects tried per scene (each its best candidate).", min=1)] = 5,
     suite_seed: Annotated[int | None, typer.Option(help="Scene suite (default: the calibration suite).", min=0)] = None,
+    objects_dir: ObjectsDirOption = None,
     out: Annotated[Path, typer.Option(help="Folder for trials.csv, calibration.json, reliability.png.")] = Path("runs/calibration"),
 ) -> None:
     """AUROC of grasp score vs simulated lift success, a reliability plot, and a refit of the score weights."""
     counts = tuple(parse_counts(objects))
     writable_dir(out)
+    checked_objects_dir(objects_dir)
     import itertools
 
     import pandas as pd
     from rich.progress import track
 
     from envs.grasp_trials import CALIBRATION_SUITE_SEED, grasp_trials
+    from envs.objects import load_objects_dir
     from perception.grasps import FEATURES, GraspDetector, ScoreModel
     from reports.calibration import auroc, brier, fit_logistic, plot_reliability, reliability
 
     seed = CALIBRATION_SUITE_SEED if suite_seed is None else suite_seed
     detector = GraspDetector()
-    trials = list(track(itertools.islice(grasp_trials(detector.detect, counts, seed, per_scene), attempts),
+    catalogue = load_objects_dir(objects_dir) if objects_dir is not None else None
+    trials = list(track(itertools.islice(grasp_trials(detector.detect, counts, seed, per_scene, catalogue), attempts),
                         total=attempts, description="grasp attempts"))
     frame = pd.DataFrame([{**{k: v for k, v in vars(t).items() if k != "features"}, **t.features} for t in trials])
     scores, labels = frame.score.to_numpy(), frame.lifted.to_numpy()

@@ -18,7 +18,7 @@ from xpgrl_cli.eval_cmd import (
     agent_options,
     parse_image_size,
 )
-from xpgrl_cli.options import staged_output, writable_dir
+from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, staged_output, writable_dir
 from xpgrl_cli.scene_cmd import MAX_OBJECTS
 
 
@@ -33,18 +33,21 @@ def demo(
     tau2: Tau2Option = None,
     tau2_unseen: Tau2UnseenOption = None,
     image_size: ImageSizeOption = "640x480",
+    objects_dir: ObjectsDirOption = None,
     out: Annotated[Path, typer.Option(help="Folder for demo.gif, demo.json and steps/.")] = Path("runs/demo"),
 ) -> None:
     """Play scene (objects, scene, suite seed) once and write OUT/demo.gif, OUT/demo.json, OUT/steps/step_XX.png."""
     size = parse_image_size(image_size)
     options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen)
     writable_dir(out)
+    checked_objects_dir(objects_dir)
     from agents.runners.demo import record_demo
     from agents.runners.evaluation import EvaluationError
 
     try:
         with staged_output(out) as scratch:
-            record = record_demo(agent, options, objects, scene_index, suite_seed, scratch, image_size=size)
+            record = record_demo(agent, options, objects, scene_index, suite_seed, scratch, image_size=size,
+                                     objects_dir=objects_dir)
     except EvaluationError as error:
         raise typer.BadParameter(str(error)) from None
     episode = record["episode"]

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 import typer
 
 from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import writable_dir
+from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, writable_dir
 
 THRESHOLD_AGENTS = ("fixed-threshold",)
 """Agents whose constant thresholds --tau1/--tau2/--tau2-unseen set."""
@@ -84,6 +84,7 @@ def eval_command(
     tau2: Tau2Option = None,
     tau2_unseen: Tau2UnseenOption = None,
     image_size: ImageSizeOption = "640x480",
+    objects_dir: ObjectsDirOption = None,
     progress: Annotated[bool, typer.Option(help="Show a progress bar on stderr.")] = True,
     allow_mixed: Annotated[bool, typer.Option(help="Add to records made by another commit or env/perception "
                                                    "configuration (the rows keep theirs).")] = False,
@@ -98,6 +99,7 @@ def eval_command(
     size = parse_image_size(image_size)
     options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen)
     writable_dir(out)
+    checked_objects_dir(objects_dir)
     from rich.console import Console
     from rich.table import Table
 
@@ -106,7 +108,7 @@ def eval_command(
 
     try:
         table = evaluate(agent, options, objects=counts, scenes=scenes, suite_seed=suite_seed, workers=workers,
-                         out=out, progress=progress, image_size=size, allow_mixed=allow_mixed)
+                         out=out, progress=progress, image_size=size, allow_mixed=allow_mixed, objects_dir=objects_dir)
     except (RecordsError, EvaluationError) as error:
         raise typer.BadParameter(str(error)) from None
     except Stopped:

@@ -8,8 +8,26 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Annotated
 
 import typer
+
+ObjectsDirOption = Annotated[Path | None, typer.Option(
+    help="Your own objects instead of the built-in catalogue: a folder of .obj/.stl/.urdf files, or of one folder "
+         "per object holding its model.urdf and meshes (the PyBullet YCB packs).")]
+
+
+def checked_objects_dir(path: Path | None) -> Path | None:
+    """`path` if its objects load (a one-line error otherwise); None stays None (the built-in catalogue)."""
+    if path is None:
+        return None
+    from envs.objects import ObjectCatalogueError, load_objects_dir
+
+    try:
+        load_objects_dir(path)
+    except ObjectCatalogueError as error:
+        raise typer.BadParameter(str(error)) from None
+    return path
 
 
 def writable_dir(path: Path) -> Path:

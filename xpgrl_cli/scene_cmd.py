@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from xpgrl_cli.options import staged_output, writable_dir
+from xpgrl_cli.options import ObjectsDirOption, staged_output, writable_dir
 
 MAX_OBJECTS = 30  # mirrors envs.scenes.MAX_OBJECTS without importing the simulator for --help
 
@@ -19,7 +19,7 @@ def scene(
     scene_index: Annotated[int, typer.Option("--scene", help="Scene index within the suite.", min=0)] = 0,
     suite_seed: Annotated[int, typer.Option(help="Seed of the scene suite.", min=0)] = 0,
     target: Annotated[str | None, typer.Option(help="Catalogue name of the target (default: a random occluded object).")] = None,
-    objects_dir: Annotated[Path | None, typer.Option(help="Folder of your own .obj/.stl/.urdf objects.")] = None,
+    objects_dir: ObjectsDirOption = None,
     out: Annotated[Path, typer.Option(help="Folder for the pictures.")] = Path("runs/scene"),
 ) -> None:
     """Build scene (objects, scene, suite seed) and write what the first view shows and what perception makes of it.

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import writable_dir
+from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, writable_dir
 
 TRAINABLE = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")  # mirrors agents.runners.training.TRAINABLE without importing torch
 
@@ -25,6 +25,7 @@ def train(
     envs: Annotated[int | None, typer.Option(help="Parallel envs, a divisor of the 64-step rollout (default: "
                                                   "one per core, at most 2).", min=1)] = None,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between periodic checkpoints.", min=64)] = 1024,
+    objects_dir: ObjectsDirOption = None,
 ) -> None:
     """Train into a run folder: logs, periodic checkpoints, and final/ (the checkpoint to ship or evaluate).
 
@@ -42,9 +43,11 @@ def train(
     counts = parse_counts(objects)
     out = out if out is not None else Path("runs") / f"{agent}-seed{seed}"
     writable_dir(out)
+    checked_objects_dir(objects_dir)
     command = shlex.join(["xpgrl", "train", "--agent", agent, "--steps", str(steps), "--seed", str(seed), "--out", str(out),
                           "--objects", ",".join(map(str, counts)), "--checkpoint-every", str(checkpoint_every),
-                          *(["--envs", str(envs)] if envs is not None else [])])
+                          *(["--envs", str(envs)] if envs is not None else []),
+                          *(["--objects-dir", str(objects_dir)] if objects_dir is not None else [])])
 
     from agents.common.checkpoint import CheckpointError
     from agents.runners.training import TrainingError
@@ -52,7 +55,8 @@ def train(
 
     try:
         result = run_training(agent, steps, seed, out, num_objects=counts, n_envs=envs,
-                              checkpoint_every=checkpoint_every, progress=True, command=command)
+                              checkpoint_every=checkpoint_every, progress=True, command=command,
+                              env_options={"objects_dir": str(objects_dir)} if objects_dir is not None else None)
     except (TrainingError, CheckpointError) as error:
         raise typer.BadParameter(str(error)) from None
     except KeyboardInterrupt:

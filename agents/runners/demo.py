@@ -101,16 +101,19 @@ def compose(camera: Snapshot, overview: Snapshot, camera_label: str, overview_la
 
 
 def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, scene: int, suite_seed: int,
-                out: Path, image_size: tuple[int, int] = (640, 480)) -> dict[str, Any]:
-    """Play one episode and write `demo.gif`, `demo.json` and `steps/step_XX.png` into `out`; returns the JSON."""
+                out: Path, image_size: tuple[int, int] = (640, 480), objects_dir: Path | None = None) -> dict[str, Any]:
+    """Play one episode and write `demo.gif`, `demo.json` and `steps/step_XX.png` into `out`; returns the JSON.
+
+    `objects_dir` replaces the built-in object catalogue (`envs.objects.load_objects_dir`).
+    """
     import imageio.v3 as iio
 
     from envs.mechanical_search_env import MechanicalSearchEnv
     from perception.pictures import write_png
 
     agent = build_agent(agent_name, agent_options)
-    env = MechanicalSearchEnv(num_objects=objects, suite_seed=suite_seed, image_size=image_size,
-                              render_mode="rgb_array")
+    env_options = {"image_size": tuple(image_size)} | ({"objects_dir": str(objects_dir)} if objects_dir else {})
+    env = MechanicalSearchEnv(num_objects=objects, suite_seed=suite_seed, render_mode="rgb_array", **env_options)
     snapshots: list[Snapshot] = []
     reasons: list[str] = []  # per motion, why the object acted on was an occluder
 
@@ -124,7 +127,7 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
         episode, steps = run_episode(agent, agent.wrap(env), objects, scene, suite_seed,
                                      weights_id(agent, agent_options), observer=observe,
                                      options=options_id(agent_name, agent_options), commit=source_commit(),
-                                     config=config_hash({"image_size": tuple(image_size)}))
+                                     config=config_hash(env_options))
         assert env.scene is not None
         names = {o.object_id: o.name for o in env.scene.objects}
         target_id, max_motions = env.scene.target_id, env.max_motions

@@ -209,10 +209,12 @@ class _Setup:
     """`source_commit()` of the parent process, recorded with every episode."""
     config: str = ""
     """`config_hash` of the envs the workers build, recorded with every episode."""
+    objects_dir: str | None = None
+    """A folder of user objects instead of the built-in catalogue."""
 
     def env_options(self) -> dict[str, Any]:
-        """What `MechanicalSearchEnv` is built with besides the object count (what `config_hash` covers)."""
-        return {"image_size": self.image_size}
+        """What `MechanicalSearchEnv` is built with besides the object count and suite (what `config_hash` covers)."""
+        return {"image_size": self.image_size} | ({"objects_dir": self.objects_dir} if self.objects_dir else {})
 
 
 class _Runner:
@@ -332,15 +334,15 @@ def _exclusive(out: Path) -> Iterator[None]:
 def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
              objects: Sequence[int] = (5, 10, 15, 20), scenes: int = 100, suite_seed: int = 0,
              workers: int | None = None, out: Path = Path("runs/eval"), progress: bool = True,
-             image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False,
+             image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False, objects_dir: str | Path | None = None,
              notify: Callable[[str], None] = lambda message: print(f"note: {message}", file=sys.stderr)) -> pd.DataFrame:
     """Play scenes 0..scenes-1 at each object count, skipping episodes already in `out/episodes.csv`.
 
-    `workers` defaults to the cores available. Records of `out` made by another commit or configuration
-    are refused unless `allow_mixed`. A torn last line (a run stopped while writing it) is dropped before
-    anything is appended, and `notify` is told. Returns the sweep's `summary`. Raises UnknownAgentError,
-    RecordsError (a damaged or foreign records file; nothing is written), EvaluationError, or what the
-    agent's constructor raises for bad options.
+    `workers` defaults to the cores available; `objects_dir` replaces the built-in catalogue. Records of
+    `out` made by another commit or configuration are refused unless `allow_mixed`. A torn last line (a run
+    stopped while writing it) is dropped before anything is appended, and `notify` is told. Returns the
+    sweep's `summary`. Raises UnknownAgentError, RecordsError (a damaged or foreign records file; nothing is
+    written), EvaluationError, or what the agent's constructor raises for bad options.
     """
     check_name(agent_name)
     if not objects or scenes < 1 or (workers is not None and workers < 1):
@@ -353,7 +355,7 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     options = dict(agent_options or {})
     agent = build_agent(agent_name, options)  # bad options fail here, before any worker starts
     setup = _Setup(agent_name, options, suite_seed, tuple(image_size), weights_id(agent, options),
-                   options_id(agent_name, options))
+                   options_id(agent_name, options), objects_dir=None if objects_dir is None else str(objects_dir))
     setup = replace(setup, commit=source_commit(), config=config_hash(setup.env_options()))
     if done:
         recorded = load_episodes(episodes_path, skip_torn=True)
