@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from reports.calibration import auroc, brier, fit_logistic, reliability
@@ -22,7 +23,9 @@ def test_auroc_known_answers():
 def test_brier_and_reliability():
     scores = np.array([0.05, 0.15, 0.95, 0.92])
     labels = np.array([0, 0, 1, 0], dtype=bool)
-    assert np.isclose(brier(scores, labels), np.mean((scores - labels) ** 2))
+    # (0.05^2 + 0.15^2 + 0.05^2 + 0.92^2) / 4, worked out by hand.
+    assert brier(scores, labels) == pytest.approx(0.218475)
+    assert brier(np.array([1.0, 0.0]), np.array([True, False])) == 0.0
     table = reliability(scores, labels, bins=10)
     assert table.n.sum() == 4 and len(table) == 10
     assert table.loc[9, "n"] == 2 and table.loc[9, "success_rate"] == 0.5
@@ -44,6 +47,8 @@ def test_calibrate_command(tmp_path, capsys):
         main(["calibrate", "--attempts", "20", "--objects", "4", "--per-scene", "3", "--out", str(out)])
     assert exit_info.value.code == 0, capsys.readouterr().err
     result = json.loads((out / "calibration.json").read_text())
-    assert result["attempts"] == 20 and 0.0 <= result["success_rate"] <= 1.0
+    trials = pd.read_csv(out / "trials.csv")
+    assert result["attempts"] == len(trials) == 20
+    assert result["success_rate"] == pytest.approx(trials.lifted.mean(), abs=1e-4)
+    assert result["auroc"] == pytest.approx(auroc(trials.score.to_numpy(), trials.lifted.to_numpy()), abs=1e-4, nan_ok=True)
     assert (out / "reliability.png").stat().st_size > 1000
-    assert len((out / "trials.csv").read_text().splitlines()) == 21

@@ -28,6 +28,7 @@ from agents.common.checkpoint import (
     save_checkpoint,
 )
 from agents.common.networks import network_config
+from agents.registry import AGENTS
 from agents.thresholds.ablations import NoNBVAgent, NoPriorityGuidanceAgent
 from agents.thresholds.xpgrl import XPGRLAgent
 
@@ -165,13 +166,12 @@ def test_shipped_checkpoint_or_a_clear_error(saved, tmp_path, monkeypatch):
     assert XPGRLAgent().checkpoint.directory == tmp_path / "xpgrl"
 
 
-@pytest.mark.parametrize("agent", ["xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv"])
+@pytest.mark.parametrize("agent", [name for name, entry in AGENTS.items() if entry.checkpoint])
 def test_shipped_checkpoints_load_and_are_small(agent):
     from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS
 
     directory = SHIPPED_CHECKPOINTS / agent
-    if not directory.exists():
-        pytest.skip(f"no checkpoint shipped for {agent} yet")
+    assert (directory / CONFIG).is_file(), f"the registry says {agent} ships a checkpoint in {directory}"
     assert sum(p.stat().st_size for p in directory.iterdir()) <= 10 * 2**20
     assert not (directory / OPTIMIZER).exists()
     load_checkpoint(directory, agent)

@@ -96,8 +96,12 @@ def test_cylinder_is_graspable() -> None:
 
 
 def test_box_too_wide_for_the_gripper() -> None:
-    grasps = detect_grasps(_view([_box(1, (0.15, 0.15, 0.15), 0.0, 0.0)], eye=np.array([0.4, 0.1, 0.6])))
-    assert all(g.score < 0.3 for g in grasps)
+    eye = np.array([0.4, 0.1, 0.6])
+    # The same view of a box that fits between the fingers has a good grasp, so the view itself is fine.
+    control = detect_grasps(_view([_box(1, (0.05, 0.05, 0.05), 0.0, 0.0)], eye=eye))
+    assert control and control[0].score > 0.7
+    grasps = detect_grasps(_view([_box(1, (0.15, 0.15, 0.15), 0.0, 0.0)], eye=eye))
+    assert max((g.score for g in grasps), default=0.0) < 0.3
 
 
 def test_narrow_gap_is_rejected() -> None:

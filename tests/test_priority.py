@@ -84,7 +84,9 @@ def test_threshold_env_explains_each_step():
     obs, reward, terminated, truncated, info = env.step(action)
     decision = info["decision"]
     assert decision["tau1"] == pytest.approx(0.3) and decision["tau2"] == pytest.approx(0.3)
-    expected = choose_branch(decision["q_target"], decision["q_occlude"], 0.3, 0.3).value
+    # Algorithm 1 with tau1 = tau2 = 0.3, spelled out here rather than asked of choose_branch.
+    q_target, q_occlude = decision["q_target"], decision["q_occlude"]
+    expected = "grasp_target" if q_target >= 0.3 else "remove_occluder" if q_occlude >= 0.3 else "next_best_view"
     assert decision["branch"] == expected
     assert info["motion"]["primitive"] in {"grasp", "remove", "move_camera"}
     env.close()
