@@ -1,1 +1,1 @@
-"""Agents: the protocol every agent follows, the registry of names, and (later) their implementations."""
+"""Agents: the protocol every agent follows, the registry of names, and their implementations."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
@@ -26,12 +25,3 @@ class Agent(Protocol):
 
     def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]: ...
-
-
-@runtime_checkable
-class LearningAgent(Agent, Protocol):
-    """An agent that trains and saves checkpoints (loading is a constructor argument)."""
-
-    def learn(self, total_timesteps: int, **kwargs: Any) -> Any: ...
-
-    def save(self, directory: Path) -> None: ...

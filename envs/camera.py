@@ -1,8 +1,8 @@
 """Cameras over the simulation: a raycast camera (open3d, the default) and PyBullet's TinyRenderer.
 
 The observation needs depth and instance ids, not shaded colour, so the default camera raycasts
-the bodies' collision geometry with open3d (exact depth and ids per pixel, a few times cheaper
-than TinyRenderer at 640x480). TinyRenderer is kept for cross-checks and the benchmark.
+the bodies' collision geometry with open3d (exact depth and ids per pixel, and cheaper than
+TinyRenderer: `xpgrl bench` measures both). TinyRenderer is kept for cross-checks and the benchmark.
 """
 
 from __future__ import annotations

@@ -19,9 +19,7 @@ from envs.scenes import SceneSpec, build_scene
 from envs.world import World
 from perception.frame import Frame
 from perception.grasp_types import Grasp
-
-CALIBRATION_SUITE_SEED = 2_000_000
-"""Scenes for calibration come from a suite that training (1_000_000) and evaluation (small seeds) never use."""
+from perception.task import CALIBRATION_SUITE_SEED, OBJECT_COUNTS
 
 
 @dataclass(frozen=True)
@@ -38,7 +36,7 @@ class GraspTrial:
     features: dict
 
 
-def grasp_trials(propose: Callable[[Frame], list[Grasp]], counts: tuple[int, ...] = (5, 10, 15, 20),
+def grasp_trials(propose: Callable[[Frame], list[Grasp]], counts: tuple[int, ...] = OBJECT_COUNTS,
                  suite_seed: int = CALIBRATION_SUITE_SEED, per_scene: int = 5,
                  catalogue: dict[str, ObjectSpec] | None = None) -> Iterator[GraspTrial]:
     """Endless stream of trials over scenes (0, 1, 2, ...) of each count in turn; take as many as needed."""

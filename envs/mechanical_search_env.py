@@ -25,10 +25,10 @@ from gymnasium import spaces
 
 from envs.objects import ObjectSpec, builtin_catalogue, load_objects_dir
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, MotionResult, MoveCameraCommand, PushCommand, execute
-from envs.scenes import MAX_OBJECTS, WORKSPACE_CENTRE, SceneInfo, SceneSpec, build_scene
-from envs.simulation import WORKSPACE_HALF_EXTENT
+from envs.scenes import MAX_OBJECTS, SceneInfo, SceneSpec, build_scene
 from envs.world import World
-from perception.frame import REALSENSE_D435, CameraIntrinsics, Frame, look_at
+from perception.frame import REALSENSE_D435, CameraIntrinsics, Frame, look_at, ring_view
+from perception.task import MOTION_LIMIT, WORKSPACE_CENTRE, WORKSPACE_HALF_EXTENT
 
 REWARD_EXTRACTED = 1000.0
 REWARD_INFEASIBLE = -100.0
@@ -43,7 +43,7 @@ class MechanicalSearchEnv(gym.Env):
 
     def __init__(self, num_objects: int | Sequence[int] = 10, suite_seed: int = 0, target: str | None = None,
                  objects_dir: str | Path | None = None, image_size: tuple[int, int] = (640, 480),
-                 renderer: str = "raycast", max_motions: int = 10, render_mode: str | None = None) -> None:
+                 renderer: str = "raycast", max_motions: int = MOTION_LIMIT, render_mode: str | None = None) -> None:
         counts = (num_objects,) if isinstance(num_objects, (int, np.integer)) else tuple(num_objects)
         self.catalogue: dict[str, ObjectSpec] = (load_objects_dir(objects_dir) if objects_dir is not None
                                                  else builtin_catalogue())
@@ -160,6 +160,4 @@ def decode_action(action: np.ndarray) -> Command:
         return PushCommand(np.array([x, y, 0.01 + 0.1 * unit[4]]), np.array([np.cos(yaw), np.sin(yaw), 0.0]),
                            length=0.05 + 0.15 * unit[5])
     azimuth, elevation, distance = a[1] * np.pi, np.radians(25.0 + 60.0 * unit[2]), 0.4 + 0.3 * unit[4]
-    eye = WORKSPACE_CENTRE + distance * np.array([np.cos(elevation) * np.cos(azimuth),
-                                                  np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
-    return MoveCameraCommand(look_at(eye, WORKSPACE_CENTRE))
+    return MoveCameraCommand(ring_view(WORKSPACE_CENTRE, azimuth, elevation, distance))

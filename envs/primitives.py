@@ -11,14 +11,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from envs.simulation import WORKSPACE_HALF_EXTENT
 from envs.world import World
 from perception.grasp_types import PREGRASP_DISTANCE
-
-LIFT_HEIGHT = 0.15
-"""Success: the object's lowest point ends at least this far above the table (the paper's 15 cm)."""
-REACH_RADIUS = 0.9
-"""Horizontal reach of the floating hand from the workspace centre."""
+from perception.task import LIFT_HEIGHT, REACH_RADIUS
 
 
 @dataclass(frozen=True)
@@ -68,7 +63,6 @@ class InfeasibleCommand:
 
 
 Command = GraspCommand | PushCommand | RemoveCommand | MoveCameraCommand | InfeasibleCommand
-PRIMITIVES = ("grasp", "push", "remove", "move_camera")
 
 
 @dataclass(frozen=True)
@@ -221,8 +215,3 @@ def _move_camera(world: World, cam_to_world: np.ndarray) -> MotionResult:
         world.look_from(old)
         return MotionResult("move_camera", feasible=True, succeeded=False, reason="view_in_collision")
     return MotionResult("move_camera", feasible=True, succeeded=True, reason="moved")
-
-
-def in_workspace(position: np.ndarray, margin: float = 0.0) -> bool:
-    """Whether an xy position lies inside the 0.5 m x 0.5 m workspace (grown by `margin`)."""
-    return bool(max(abs(position[0]), abs(position[1])) <= WORKSPACE_HALF_EXTENT + margin)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perception.task import WORKSPACE_HALF_EXTENT  # noqa: F401  (re-exported: envs.scenes imports it from here)
+
 
 @contextmanager
 def quiet_stdout() -> Iterator[None]:
@@ -37,13 +39,14 @@ with quiet_stdout():
 
 TIMESTEP = 1.0 / 240.0
 TABLE_HALF_EXTENT = 0.6
-"""The table top spans x, y in [-0.6, 0.6] at z = 0; the workspace is its central 0.5 m square."""
-WORKSPACE_HALF_EXTENT = 0.25
+"""The table top spans x, y in [-0.6, 0.6] at z = 0; the workspace is its central 0.5 m square
+(`perception.task.WORKSPACE_HALF_EXTENT`, imported here for the modules that take it from the simulation)."""
 FLOOR_Z = -0.7
 SOLVER_ITERATIONS = 50
 """Contact solver iterations for motions (PyBullet's default): grasps need well-resolved contacts."""
 SETTLING_SOLVER_ITERATIONS = 10
-"""While a scene is being dropped and settled: five times cheaper a step, and nothing is grasped."""
+"""While a scene is being dropped and settled: a cheaper step (the solver's cost grows with its iterations),
+and nothing is grasped."""
 BLOWUP_SPEED = 8.0
 """m/s; no object in a tabletop scene moves this fast unless the solver exploded."""
 

@@ -6,10 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from perception.task import WORKSPACE_HALF_EXTENT
+
 BACKGROUND_ID = 0
 """Instance id of every pixel that shows no object (table, floor, nothing)."""
-WORKSPACE_HALF_WIDTH = 0.25
-"""The workspace is the square x, y in [-0.25, 0.25] m on the table (z = 0)."""
 
 
 @dataclass(frozen=True)
@@ -83,21 +83,27 @@ class Frame:
         """(H, W, 3) camera-frame ray directions with z = 1, so depth * ray is the camera-frame point."""
         return pixel_rays(self.intrinsics)
 
-    def points_world(self, mask: np.ndarray | None = None) -> np.ndarray:
-        """World points (N, 3) of pixels with a depth return (and inside `mask`, if given)."""
-        valid = self.depth > 0
+    def points_world(self, mask: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
+        """World points (N, 3, float32) of every `stride`-th pixel (each way) with a depth return, and inside
+        `mask` (full size) if given, in row-major pixel order: the one back-projection of the package."""
+        depth = self.depth[::stride, ::stride]
+        valid = depth > 0
         if mask is not None:
-            valid &= mask
-        pts_cam = self.pixel_rays()[valid] * self.depth[valid][:, None]
+            valid &= mask[::stride, ::stride]
+        rays = self.pixel_rays()[::stride, ::stride][valid].astype(np.float32)
+        d = depth[valid].astype(np.float32)
         rot, trans = self.cam_to_world[:3, :3], self.cam_to_world[:3, 3]
-        return pts_cam @ rot.T + trans
+        # float32 halves the memory traffic of every later test; mm precision needs far less.
+        # Elementwise instead of an (N, 3) @ (3, 3) product: BLAS threads cost more than they save here.
+        return np.stack([trans[i] + d * (rot[i, 0] * rays[:, 0] + rot[i, 1] * rays[:, 1] + rot[i, 2])
+                         for i in range(3)], axis=1).astype(np.float32)
 
 
 _RAY_CACHE: dict[CameraIntrinsics, np.ndarray] = {}
 
 
 def rays_to_table(origin: np.ndarray, directions: np.ndarray,
-                  half_width: float = WORKSPACE_HALF_WIDTH) -> tuple[np.ndarray, np.ndarray]:
+                  half_width: float = WORKSPACE_HALF_EXTENT) -> tuple[np.ndarray, np.ndarray]:
     """Where rays from `origin` along (N, 3) world `directions` meet the table plane z = 0: (N, 2) x, y,
     and whether each meets it ahead of the origin inside the workspace."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -117,6 +123,15 @@ def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
         rays.setflags(write=False)
         _RAY_CACHE[intrinsics] = rays
     return rays
+
+
+def ring_view(centre: np.ndarray, azimuth: float, elevation: float, distance: float) -> np.ndarray:
+    """4x4 cam_to_world of a camera `distance` from `centre`, at `azimuth` (radians from +x) and `elevation`
+    (radians above the horizontal), looking at `centre`."""
+    centre = np.asarray(centre, dtype=np.float64)
+    eye = centre + distance * np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                                        np.sin(elevation)])
+    return look_at(eye, centre)
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:

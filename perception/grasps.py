@@ -40,8 +40,8 @@ class ScoreModel:
     The relative weights are hand-set (the contact features and visibility dominate, a covered
     object is penalised); their common scale and the bias come from Platt scaling against 400
     simulated grasps (`xpgrl calibrate`, fitted on the even scenes of the calibration suite: the
-    hand-set logit x 0.315 + 1.376), which took the held-out Brier score from 0.18 to 0.10 without
-    changing the ranking.
+    hand-set logit x 0.315 + 1.376), which lowers the held-out Brier score without changing the
+    ranking; `xpgrl calibrate` reports both scores for the current detector.
     """
 
     weights: tuple[float, ...] = (
@@ -522,17 +522,7 @@ def scaled_stride(frame: Frame, stride: int, focal: float = 615.0) -> int:
 
 def back_project(frame: Frame, stride: int) -> tuple[np.ndarray, np.ndarray]:
     """World points (N, 3) and instance ids (N,) of every `stride`-th pixel with a depth return."""
-    depth = frame.depth[::stride, ::stride]
-    valid = depth > 0
-    rays = frame.pixel_rays()[::stride, ::stride][valid]
-    d = depth[valid].astype(np.float32)
-    rays = rays.astype(np.float32)
-    rot, trans = frame.cam_to_world[:3, :3], frame.cam_to_world[:3, 3]
-    # float32 halves the memory traffic of every later test; mm precision needs far less.
-    # Elementwise instead of an (N, 3) @ (3, 3) product: BLAS threads cost more than they save here.
-    points = np.stack([trans[i] + d * (rot[i, 0] * rays[:, 0] + rot[i, 1] * rays[:, 1] + rot[i, 2])
-                       for i in range(3)], axis=1)
-    return points, frame.instance[::stride, ::stride][valid]
+    return frame.points_world(stride=stride), frame.instance[::stride, ::stride][frame.depth[::stride, ::stride] > 0]
 
 
 def object_clouds(frame: Frame, stride: int = 2) -> dict[int, np.ndarray]:

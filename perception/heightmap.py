@@ -13,9 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.frame import Frame
+from perception.task import WORKSPACE_HALF_EXTENT
 
 Bounds = tuple[tuple[float, float], tuple[float, float]]
-WORKSPACE: Bounds = ((-0.25, 0.25), (-0.25, 0.25))
+WORKSPACE: Bounds = ((-WORKSPACE_HALF_EXTENT, WORKSPACE_HALF_EXTENT), (-WORKSPACE_HALF_EXTENT, WORKSPACE_HALF_EXTENT))
 
 
 @dataclass(frozen=True)

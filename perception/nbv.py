@@ -2,9 +2,9 @@
 predicts the best target grasp (the paper's appendix "Next-best-view Strategy").
 
 Reach model: the hand is floating, as in VGN / active_grasp, so any orientation is reachable and
-only the camera position is limited — to heights z in [0.2, 0.9] m (above the clutter, under the
-arm's useful ceiling) and to a horizontal distance of at most 0.75 m from the workspace centre
-(a Panda-sized reach). Camera motion is measured as the straight-line distance between positions.
+only the camera position is limited — to heights z in REACH_Z (above the clutter, under the arm's
+useful ceiling) and to a horizontal distance of at most `perception.task.REACH_RADIUS` from the
+workspace centre. Camera motion is measured as the straight-line distance between positions.
 """
 
 from __future__ import annotations
@@ -14,17 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.frame import CameraIntrinsics, Frame, look_at
+from perception.frame import CameraIntrinsics, Frame, ring_view
+from perception.task import REACH_RADIUS, WORKSPACE_CENTRE
 from perception.tsdf import TargetTSDF
-
-WORKSPACE_CENTER = np.array([0.0, 0.0, 0.05])
-"""Where candidates look while the target has never been seen."""
 
 REACH_Z = (0.2, 0.9)
 """Reachable camera heights, metres."""
-
-REACH_RADIUS = 0.75
-"""Largest reachable horizontal camera distance from the workspace centre, metres."""
 
 MIN_MOVE = 0.05
 """Candidates closer than this to the current camera are dropped: a view that moves nowhere."""
@@ -49,6 +44,8 @@ class NBVResult:
     """Fraction of each candidate's rays that end in unobserved space inside the workspace."""
     motion: np.ndarray
     """Distance from the current camera position to each candidate's, metres."""
+    candidates: tuple[np.ndarray, ...] = ()
+    """The candidate poses (4x4 cam_to_world) the scores are of, in order."""
 
 
 def candidate_views(center: np.ndarray | None, current_position: np.ndarray | None, n_azimuth: int = 8,
@@ -57,18 +54,19 @@ def candidate_views(center: np.ndarray | None, current_position: np.ndarray | No
     """Reachable cam_to_world poses on a sphere of `radius` around `center`, each looking at it.
 
     `center` is the target's estimated position (e.g. `TargetTSDF.target_centroid()`); None means
-    the workspace centre. Poses within MIN_MOVE of `current_position` (if given) are dropped.
+    the workspace centre (the target never seen). Poses within MIN_MOVE of `current_position` (if given)
+    are dropped.
     """
-    center = WORKSPACE_CENTER if center is None else np.asarray(center, dtype=np.float64)
+    center = np.asarray(WORKSPACE_CENTRE if center is None else center, dtype=np.float64)
     poses = []
     for elevation in np.radians(np.asarray(elevations_deg, dtype=np.float64)):
         for azimuth in np.linspace(0.0, 2.0 * np.pi, n_azimuth, endpoint=False):
-            eye = center + radius * np.array([np.cos(elevation) * np.cos(azimuth),
-                                              np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+            pose = ring_view(center, azimuth, elevation, radius)
+            eye = pose[:3, 3]
             reachable = REACH_Z[0] <= eye[2] <= REACH_Z[1] and np.hypot(eye[0], eye[1]) <= REACH_RADIUS
             moves = current_position is None or np.linalg.norm(eye - current_position) >= MIN_MOVE
             if reachable and moves:
-                poses.append(look_at(eye, center))
+                poses.append(pose)
     return poses
 
 
@@ -101,4 +99,5 @@ def next_best_view(tsdf: TargetTSDF, candidates: Sequence[np.ndarray], score_fn:
     tied &= gains >= gains[tied].max() - gain_tie
     index = int(np.flatnonzero(tied)[np.argmin(motion[tied])])
     return NBVResult(pose=np.asarray(candidates[index], dtype=np.float64).copy(), score=float(scores[index]),
-                     index=index, scores=scores, info_gain=gains, motion=motion)
+                     index=index, scores=scores, info_gain=gains, motion=motion,
+                     candidates=tuple(np.asarray(pose, dtype=np.float64) for pose in candidates))

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from perception.frame import BACKGROUND_ID, WORKSPACE_HALF_WIDTH, Frame, rays_to_table
+from perception.frame import BACKGROUND_ID, Frame, rays_to_table
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector, object_clouds, resting_on, scaled_stride
+from perception.task import WORKSPACE_HALF_EXTENT
 
 HIDES, RESTS_ON, CROWDS, TARGET_UNSEEN = ("hides the target", "rests on the target",
                                          "crowds the target's grasps", "may hide the unseen target")
@@ -74,7 +75,7 @@ def occluder_reasons(frame: Frame, target_id: int | None = None, dilation_px: in
 
 
 def hidden_table_area(frame: Frame, stride: int = 4, cell: float = 0.01,
-                      half_width: float = WORKSPACE_HALF_WIDTH) -> dict[int, float]:
+                      half_width: float = WORKSPACE_HALF_EXTENT) -> dict[int, float]:
     """Per visible object, the workspace table area (m^2) it hides from this camera: where the rays
     through its pixels would have met the table, on a `cell` grid. An unseen target is somewhere in
     such shadows, so removing the object with the largest one reveals the most places it could be."""

@@ -10,11 +10,10 @@ elsewhere — so the fused colour's first channel at a surface point is (roughly
 observations that saw the target there: its target probability.
 
 Virtual views (`render`) cast rays against the marching-cubes mesh in a `RaycastingScene` that is
-built once per TSDF update and reused by every candidate view. Measured on one core for 10 boxes
-(~43k triangles) at 160x120 (`scripts/bench_nbv.py` scene): ~5.5 ms per view with the cached scene,
-labels and information gain included; ~16 ms with `perception.raycast.render`, which rebuilds the
-scene and its BVH per call; ~8 ms for `VoxelBlockGrid.ray_cast` (depth, colour and normal only, and
-it logs range-map warnings). The cached scene also gives the hit triangle's normal, which tells a
+built once per TSDF update and reused by every candidate view: cheaper per view than
+`perception.raycast.render`, which rebuilds the scene and its BVH per call, and than
+`VoxelBlockGrid.ray_cast` (depth, colour and normal only, and it logs range-map warnings);
+`scripts/bench_nbv.py` measures the three. The cached scene also gives the hit triangle's normal, which tells a
 hit on the back of a surface seen from one side only (the ray crossed unobserved space) from a
 real, observed surface.
 
@@ -29,6 +28,7 @@ import numpy as np
 import open3d as o3d
 
 from perception.frame import BACKGROUND_ID, CameraIntrinsics, Frame, pixel_rays, rays_to_table
+from perception.task import WORKSPACE_HALF_EXTENT
 
 OTHER_SURFACE_ID = 10_000
 """Instance id `render` gives fused surface that is neither the target nor the table."""
@@ -41,8 +41,10 @@ TABLE_LABEL_HEIGHT = 0.005
 class VolumeBounds:
     """Axis-aligned world box the TSDF covers; depth returns outside it are ignored."""
 
-    lower: tuple[float, float, float] = (-0.3, -0.3, -0.02)
-    upper: tuple[float, float, float] = (0.3, 0.3, 0.35)
+    lower: tuple[float, float, float] = (-WORKSPACE_HALF_EXTENT - 0.05, -WORKSPACE_HALF_EXTENT - 0.05, -0.02)
+    """The workspace with a 5 cm margin, from just below the table top ..."""
+    upper: tuple[float, float, float] = (WORKSPACE_HALF_EXTENT + 0.05, WORKSPACE_HALF_EXTENT + 0.05, 0.35)
+    """... to 35 cm above it."""
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Boolean mask of the (N, 3) points inside the box."""
@@ -123,9 +125,9 @@ class TargetTSDF:
     def _depth_inside_volume(self, frame: Frame) -> np.ndarray:
         """The frame's depth with returns outside the TSDF volume set to 0 (no return)."""
         depth = np.asarray(frame.depth, dtype=np.float32)
-        pts_cam = frame.pixel_rays() * depth[..., None]
-        pts = pts_cam @ frame.cam_to_world[:3, :3].T + frame.cam_to_world[:3, 3]
-        return np.where((depth > 0) & self.bounds.contains(pts), depth, 0.0).astype(np.float32)
+        inside = depth > 0
+        inside[inside] = self.bounds.contains(frame.points_world())
+        return np.where(inside, depth, 0.0).astype(np.float32)
 
     # The fused surface.
 

@@ -22,8 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-MOTION_LIMIT = 10
-"""The paper's motion budget (the env's default `max_motions`)."""
+from perception.task import MOTION_LIMIT
 
 
 def efficiency(success: np.ndarray, motions: np.ndarray) -> np.ndarray:

@@ -116,6 +116,21 @@ def test_scene_writes_pictures(tmp_path, capsys):
     mask = cv2.imread(str(out / "target_mask.png"), cv2.IMREAD_GRAYSCALE)
     assert set(np.unique(mask)) <= {0, 255}
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
+    # nbv.png shows the view the agent's own perception would choose on this frame.
+    from agents.thresholds.priority import PriorityPerception
+    from envs.mechanical_search_env import MechanicalSearchEnv
+
+    env = MechanicalSearchEnv(num_objects=6, suite_seed=1)
+    try:
+        env.reset(options={"scene_index": 2})
+        agent_view = PriorityPerception()
+        agent_view.reset(env.frame())
+        nbv = agent_view.next_best_view()
+    finally:
+        env.close()
+    chosen = description["perception"]["nbv"]
+    assert chosen["chosen"] == nbv.index and chosen["scores"] == np.round(nbv.scores, 4).tolist()
+    assert np.allclose(chosen["pose"], nbv.pose, atol=1e-6)
 
 
 @pytest.mark.parametrize("argv, message", [

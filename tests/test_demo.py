@@ -51,6 +51,10 @@ def test_explanation_compares_scores_with_thresholds():
     assert lines[3].startswith("outcome: remove -> removed") and "removed 3" in lines[3]
     assert explain(step, {3: "sugar_box"}, "crowds the target's grasps")[2] == (
         "acted on: object 3 (sugar_box), which crowds the target's grasps")
+    # No-NBV's fallback: Algorithm 1 says next-best view, the agent grasped the target (its recorded branch).
+    fallback = explain(step | {"q_occlude": 0.2, "branch": "grasp_target", "action": "grasp"}, {3: "sugar_box"})
+    assert fallback[1] == "Q_occlude 0.20 < tau2 0.50 -> move to the next-best view"
+    assert fallback[2] == "next_best_view unavailable: fell back to grasp_target"
     skill = explain(step | {"tau1": None, "tau2": None, "acted_on": None, "action": "move_camera"}, {})
     assert "no thresholds" in skill[0] and skill[1] == "acted on: the camera"
 

@@ -323,9 +323,9 @@ def test_rows_record_the_commit_and_the_config_hash(tmp_path, monkeypatch):
                            text=True, check=True, env=os.environ | {"PYTHONPATH": str(REPO)})
     assert fresh.stdout.strip() == row.config_hash
     assert provenance.config_hash({"image_size": (320, 240)}) != row.config_hash
-    import perception.nbv
+    import perception.task
 
-    monkeypatch.setattr(perception.nbv, "REACH_RADIUS", 0.7)
+    monkeypatch.setattr(perception.task, "REACH_RADIUS", 0.7)
     provenance._code_config.cache_clear()
     try:
         assert provenance.config_hash({"image_size": SMALL}) != row.config_hash

@@ -8,7 +8,8 @@ from synthetic_scenes import frame as _frame
 from synthetic_scenes import scene as _scene
 
 from perception.frame import Frame
-from perception.nbv import REACH_RADIUS, REACH_Z, WORKSPACE_CENTER, candidate_views, next_best_view
+from perception.nbv import REACH_Z, candidate_views, next_best_view
+from perception.task import REACH_RADIUS, WORKSPACE_CENTRE
 from perception.tsdf import TargetTSDF
 
 TARGET = 1
@@ -29,7 +30,7 @@ def test_candidate_views_reach_and_motion_filter() -> None:
     views = candidate_views(None, None)
     assert len(views) == 24
     for pose in views:  # every view looks at the workspace centre from 0.5 m
-        to_center = WORKSPACE_CENTER - pose[:3, 3]
+        to_center = np.asarray(WORKSPACE_CENTRE) - pose[:3, 3]
         assert np.isclose(np.linalg.norm(to_center), 0.5)
         assert np.allclose(pose[:3, 2], to_center / np.linalg.norm(to_center))
     # Dropping the view the camera is already at.
@@ -66,7 +67,7 @@ def test_equal_scores_pick_largest_info_gain() -> None:
     tsdf = TargetTSDF()
     current = _frame(_scene(WALL_BOX), (-0.45, 0.0, 0.3))
     tsdf.integrate(current)
-    candidates = _ring(WORKSPACE_CENTER)
+    candidates = _ring(np.asarray(WORKSPACE_CENTRE))
     result = next_best_view(tsdf, candidates, lambda frame: 0.0, current.cam_to_world, LENS, TARGET)
     assert result.info_gain.max() > result.info_gain.min() + 0.05
     assert result.index == int(np.argmax(result.info_gain))
@@ -81,7 +82,7 @@ def test_equal_scores_and_gains_pick_shortest_motion() -> None:
     # The bare table seen from straight above: every candidate sees only known surface.
     tsdf = TargetTSDF()
     tsdf.integrate(_frame(_scene(), (0.0, 0.001, 0.8), center=(0.0, 0.0, 0.0)))
-    candidates = _ring(WORKSPACE_CENTER)
+    candidates = _ring(np.asarray(WORKSPACE_CENTRE))
     near = 3
     current_pose = candidates[near].copy()
     current_pose[:3, 3] += np.array([0.0, 0.0, 0.06])
@@ -95,6 +96,6 @@ def test_no_candidates_or_empty_tsdf() -> None:
     result = next_best_view(tsdf, [], _target_fraction, None, LENS, TARGET)
     assert result.pose is None and result.index == -1 and len(result.scores) == 0
     # Nothing integrated: all views score 0 and the choice falls to information gain, no exception.
-    candidates = _ring(WORKSPACE_CENTER, n=4)
+    candidates = _ring(np.asarray(WORKSPACE_CENTRE), n=4)
     result = next_best_view(tsdf, candidates, _target_fraction, None, LENS, TARGET)
     assert result.pose is not None and np.all(result.scores == 0.0) and np.all(result.info_gain > 0.3)

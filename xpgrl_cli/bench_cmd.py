@@ -6,9 +6,14 @@ from typing import Annotated
 
 import typer
 
+from perception.task import OBJECT_COUNTS
+
+DEFAULT_COUNTS = ",".join(map(str, OBJECT_COUNTS))
+"""The paper's object counts as a --objects default."""
+
 
 def bench(
-    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = "5,10,15,20",
+    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = DEFAULT_COUNTS,
     scenes: Annotated[int, typer.Option(help="Scenes per object count.", min=1)] = 3,
     steps: Annotated[int, typer.Option(help="Random motions per scene.", min=1)] = 6,
 ) -> None:

@@ -8,13 +8,13 @@ from typing import Annotated
 
 import typer
 
-from xpgrl_cli.bench_cmd import parse_counts
+from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
 from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, staged_output, writable_dir
 
 
 def calibrate(
     attempts: Annotated[int, typer.Option(help="Simulated grasp attempts.", min=20)] = 300,
-    objects: Annotated[str, typer.Option(help="Comma-separated object counts the scenes cycle through.")] = "5,10,15,20",
+    objects: Annotated[str, typer.Option(help="Comma-separated object counts the scenes cycle through.")] = DEFAULT_COUNTS,
     per_scene: Annotated[int, typer.Option(help="Objects tried per scene (each its best candidate).", min=1)] = 5,
     suite_seed: Annotated[int | None, typer.Option(help="Scene suite (default: the calibration suite).", min=0)] = None,
     objects_dir: ObjectsDirOption = None,

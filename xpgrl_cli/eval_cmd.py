@@ -7,7 +7,7 @@ from typing import Annotated, Any
 
 import typer
 
-from xpgrl_cli.bench_cmd import parse_counts
+from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
 from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, writable_dir
 
 THRESHOLD_AGENTS = ("fixed-threshold",)
@@ -74,7 +74,7 @@ ImageSizeOption = Annotated[str, typer.Option(help="Eye-in-hand camera WIDTHxHEI
 def eval_command(
     agent: AgentOption,
     checkpoint: CheckpointOption = None,
-    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = "5,10,15,20",
+    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = DEFAULT_COUNTS,
     scenes: Annotated[int, typer.Option(help="Scenes per object count (indices 0..N-1).", min=1)] = 100,
     suite_seed: SuiteSeedOption = 0,
     workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available).",

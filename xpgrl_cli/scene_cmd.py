@@ -29,6 +29,7 @@ def scene(
     overview (third person) as PNG, and scene.json with the numbers.
     """
     writable_dir(out)
+    from agents.thresholds.priority import PriorityPerception
     from envs.mechanical_search_env import OVERVIEW_POSE, MechanicalSearchEnv
     from envs.objects import ObjectCatalogueError
     from perception.pictures import write_frame_pictures, write_png
@@ -41,9 +42,14 @@ def scene(
     try:
         _, info = env.reset(options={"scene_index": scene_index})
         frame = env.frame()
+        # The agent's own perception: its scores, its fused map, its next-best-view choice.
+        seen = PriorityPerception()
+        seen.reset(frame)
+        assert seen.summary is not None and seen.tsdf is not None
         with staged_output(out) as scratch:
             write_frame_pictures(frame, scratch)
-            perception = write_perception_pictures(frame, scratch)
+            perception = write_perception_pictures(frame, scratch, seen.grasps, seen.summary, seen.tsdf,
+                                                   seen.next_best_view(), seen.nbv_render_size)
             overview = env.world.overview(OVERVIEW_POSE, env.intrinsics)
             write_png(scratch / "overview.png", overview.rgb)
             assert env.scene is not None

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from xpgrl_cli.bench_cmd import parse_counts
+from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
 from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, writable_dir
 
 TRAINABLE = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")  # mirrors agents.runners.training.TRAINABLE without importing torch
@@ -21,7 +21,7 @@ def train(
     seed: Annotated[int, typer.Option(help="Seed of the network, PPO and the training scenes.", min=0)] = 0,
     out: Annotated[Path | None, typer.Option(help="Run folder (default runs/<agent>-seed<seed>); re-run the "
                                                   "same command to resume it.")] = None,
-    objects: Annotated[str, typer.Option(help="Comma-separated object counts, one drawn per episode.")] = "5,10,15,20",
+    objects: Annotated[str, typer.Option(help="Comma-separated object counts, one drawn per episode.")] = DEFAULT_COUNTS,
     envs: Annotated[int | None, typer.Option(help="Parallel envs, a divisor of the 64-step rollout (default: "
                                                   "one per core, at most 2).", min=1)] = None,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between periodic checkpoints.", min=64)] = 1024,

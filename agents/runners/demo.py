@@ -18,6 +18,7 @@ import numpy as np
 
 from agents.runners.evaluation import Row, build_agent, options_id, run_episode, weights_id
 from agents.runners.provenance import config_hash, source_commit
+from agents.thresholds.priority import Branch, choose_branch
 
 PANEL_SIZE = (320, 240)
 """(width, height) of each of the two pictures: a 10-step GIF stays around 1-2 MB."""
@@ -48,16 +49,19 @@ def explain(step: Row, names: dict[int, str], why: str = "") -> list[str]:
     lines = []
     q_target, q_occlude, tau1, tau2 = step["q_target"], step["q_occlude"], step["tau1"], step["tau2"]
     if q_target is not None and tau1 is not None:
-        # Algorithm 1: grasp the target if Q_target clears tau1, else remove an occluder if Q_occlude clears tau2.
-        grasp = q_target >= tau1
+        # What Algorithm 1 (the agent's own `choose_branch`) says, and what the agent did (its recorded branch).
+        rule = choose_branch(q_target, q_occlude, tau1, tau2)
+        grasp = rule is Branch.GRASP_TARGET
         lines.append(f"Q_target {q_target:.2f} {'>=' if grasp else '<'} tau1 {tau1:.2f} -> "
                      + ("grasp the target" if grasp else "not grasping the target"))
         if grasp:
             lines.append(f"Q_occlude {q_occlude:.2f} vs tau2 {tau2:.2f}: not needed")
         else:
-            remove = q_occlude >= tau2
+            remove = rule is Branch.REMOVE_OCCLUDER
             lines.append(f"Q_occlude {q_occlude:.2f} {'>=' if remove else '<'} tau2 {tau2:.2f} -> "
                          + ("remove an occluder" if remove else "move to the next-best view"))
+        if step["branch"] and step["branch"] != rule.value:
+            lines.append(f"{rule.value} unavailable: fell back to {step['branch']}")
     elif q_target is not None:
         lines.append(f"Q_target {q_target:.2f}, Q_occlude {q_occlude:.2f} (no thresholds: the agent picks the skill)")
     acted_on = step["acted_on"]

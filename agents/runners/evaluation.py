@@ -32,8 +32,10 @@ import numpy as np
 import pandas as pd
 
 from agents.common.processes import SINGLE_THREADED, environment
+from agents.protocol import Agent
 from agents.registry import agent_class, check_name, make_agent
 from agents.runners.provenance import config_hash, source_commit
+from perception.task import OBJECT_COUNTS
 from reports.metrics import metrics
 from reports.records import (
     EPISODE_COLUMNS,
@@ -111,6 +113,8 @@ def build_agent(agent_name: str, options: Mapping[str, Any]) -> Any:
         agent = make_agent(agent_name, **options)
     except ValueError as error:
         raise EvaluationError(str(error)) from None
+    if not isinstance(agent, Agent):
+        raise EvaluationError(f"agent {agent_name!r} lacks the Agent protocol's name, wrap and predict")
     if getattr(agent, "name", None) != agent_name:  # records are keyed by the agent's own name
         raise EvaluationError(f"agent {agent_name!r} calls itself {getattr(agent, 'name', None)!r}")
     return agent
@@ -332,7 +336,7 @@ def _exclusive(out: Path) -> Iterator[None]:
 
 
 def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
-             objects: Sequence[int] = (5, 10, 15, 20), scenes: int = 100, suite_seed: int = 0,
+             objects: Sequence[int] = OBJECT_COUNTS, scenes: int = 100, suite_seed: int = 0,
              workers: int | None = None, out: Path = Path("runs/eval"), progress: bool = True,
              image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False, objects_dir: str | Path | None = None,
              notify: Callable[[str], None] = lambda message: print(f"note: {message}", file=sys.stderr)) -> pd.DataFrame:

@@ -48,12 +48,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from agents.common.checkpoint import CONFIG, OPTIMIZER, Normalization, PPOConfig, build_model, load_checkpoint, save_checkpoint
 from agents.common.networks import network_config
 from agents.common.processes import SINGLE_THREADED, environment
+from perception.task import OBJECT_COUNTS, TRAIN_SUITE_SEED
 
-TRAIN_SUITE_SEED = 1_000_000
-"""Suite seed of the training scenes; evaluation suites use small seeds (0, 1, ...), never this one."""
 TRAINABLE = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")
 """Agents `train` knows how to train."""
-DEFAULT_OBJECTS = (5, 10, 15, 20)
+DEFAULT_OBJECTS = OBJECT_COUNTS
 """The paper's object counts, mixed per episode."""
 VERSIONED = ("torch", "stable-baselines3", "gymnasium", "numpy", "pybullet", "open3d", "safetensors")
 _STEP_DIR = re.compile(r"step_(\d{6,})")

@@ -94,6 +94,8 @@ class PriorityPerception:
         self.tsdf: TargetTSDF | None = None
         self.frame: Frame | None = None
         self.summary: GraspSummary | None = None
+        self.grasps: list[Grasp] = []
+        """The candidates of the latest frame the scores were made of (failed-grasp look-alikes left out)."""
         self.detector = GraspDetector()
         self.failed_grasps: list[tuple[int, np.ndarray]] = []
         """(object id, grasp pose) of grasps that failed in the scene as it still stands."""
@@ -119,6 +121,7 @@ class PriorityPerception:
         grasps, blockers = self.detector.detect_with_blockers(frame)
         given_up = self.given_up_objects()
         grasps = [g for g in grasps if g.object_id not in given_up and not self._like_a_failed_grasp(g)]
+        self.grasps = grasps
         self.summary = target_and_occluder_scores(grasps, frame, frame.target_id, self.detector,
                                                   blockers.get(frame.target_id, set()))
         return self.summary

@@ -20,7 +20,7 @@ from perception.odm import policy_observation
 
 POLICY_IMAGE_SIZE = (160, 120)
 """(width, height) of the policy's observation: the paper's 640x480 makes a 35 M-parameter network
-(140 MB) and ~290 ms of PPO overhead a step on 2 CPU cores; 160x120 gives 1.6 M and ~11 ms."""
+(140 MB), whose PPO overhead per step on a CPU dwarfs the env's; 160x120 gives 1.6 M (7 MB)."""
 
 
 class _PriorityEnv(gym.Wrapper):
