@@ -39,6 +39,7 @@ def test_logistic_fit_recovers_the_direction():
     assert weights[0] > 3 and abs(weights[1]) < 1.5 and bias < -1
 
 
+@pytest.mark.slow
 def test_calibrate_command(tmp_path, capsys):
     from xpgrl_cli.app import main
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 FUSE_AND_RENDER = """
 import hashlib
 import numpy as np
@@ -26,6 +28,7 @@ print(digest)
 """
 
 
+@pytest.mark.slow
 def test_tsdf_results_repeat_across_processes():
     digests = {subprocess.run([sys.executable, "-c", FUSE_AND_RENDER], capture_output=True, text=True,
                               timeout=120, check=True).stdout.strip() for _ in range(3)}

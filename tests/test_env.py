@@ -23,6 +23,7 @@ def test_registered_and_makeable(env_id):
     env.close()
 
 
+@pytest.mark.slow
 def test_gymnasium_checker():
     from gymnasium.utils.env_checker import check_env
 

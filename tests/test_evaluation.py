@@ -88,6 +88,7 @@ def _without_wall_time(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     return load_episodes(out / "episodes.csv").drop(columns="wall_time_s"), load_steps(out / "steps.csv")
 
 
+@pytest.mark.slow
 def test_worker_count_does_not_change_records(tmp_path):
     # Without the next-best view every value must match exactly. (NBV poses still differ in the last
     # bit between processes: perception.tsdf averages target points in open3d's hash-map order.)
@@ -101,6 +102,7 @@ def test_worker_count_does_not_change_records(tmp_path):
     check_consistent(*one)
 
 
+@pytest.mark.slow
 def test_random_agent_draws_do_not_depend_on_workers(tmp_path):
     # begin_episode reseeds per scene, so the skill sequence is the same whatever ran before it.
     for workers in (1, 2):
@@ -112,6 +114,7 @@ def test_random_agent_draws_do_not_depend_on_workers(tmp_path):
     pd.testing.assert_frame_equal(e1, e2)
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_losing_or_repeating(tmp_path):
     out = tmp_path / "eval"
     argv = [sys.executable, "-m", "xpgrl_cli", "eval", "--agent", "random", "--objects", "3", "--scenes", "6",

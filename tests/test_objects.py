@@ -270,15 +270,12 @@ def pack(tmp_path: Path) -> Path:
     return write_pack(tmp_path / "ycb")
 
 
-def test_quad_faces_are_triangulated():
+def test_quad_faces_are_triangulated(tmp_path):
     from envs.meshes import read_obj
 
-    path = Path(__file__).with_name("quads.obj")
-    try:
-        path.write_text(QUAD_BOX_OBJ)
-        mesh = read_obj(path)
-    finally:
-        path.unlink()
+    path = tmp_path / "quads.obj"
+    path.write_text(QUAD_BOX_OBJ)
+    mesh = read_obj(path)
     assert mesh.vertices.shape == (8, 3) and mesh.triangles.shape == (12, 3) and set(mesh.triangles.ravel()) == set(range(8))
 
 

@@ -40,6 +40,7 @@ def run(tmp_path_factory) -> tuple[Path, object, object]:
     return out, first, second
 
 
+@pytest.mark.slow
 def test_resume_continues_from_the_checkpoint(run):
     out, first, second = run
     assert (first.steps_done, first.resumed_from) == (64, 0)
@@ -56,6 +57,7 @@ def test_resume_continues_from_the_checkpoint(run):
     assert json.loads((out / "provenance.json").read_text())["resumed_from"] == 64
 
 
+@pytest.mark.slow
 def test_final_reloads_and_predicts_identically(run):
     from agents.thresholds.wrappers import ThresholdEnv
     from agents.thresholds.xpgrl import XPGRLAgent
@@ -81,6 +83,7 @@ def test_final_reloads_and_predicts_identically(run):
     assert agent.normalization.obs_count > 64  # statistics were learned, not the initial ones
 
 
+@pytest.mark.slow
 def test_run_folder_records(run):
     out, _, _ = run
     config = json.loads((out / CONFIG).read_text())
@@ -96,12 +99,14 @@ def test_run_folder_records(run):
     assert any(p.name.startswith("events.out.tfevents") for p in (out / "logs" / "from_000000").iterdir())
 
 
+@pytest.mark.slow
 def test_a_finished_run_is_not_trained_again(run):
     out, _, _ = run
     result = train("xpgrl", 128, 0, out, **{**TINY, "checkpoint_every": 128})  # a session setting: may change
     assert result.steps_done == result.resumed_from == 128
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("change, names", [
     (dict(seed=1), "seed"),
     (dict(agent_name="xpgrl-no-nbv"), "agent"),
