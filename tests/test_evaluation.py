@@ -201,9 +201,11 @@ def test_a_write_that_fails_part_way_leaves_the_file_as_it_was(tmp_path, monkeyp
             return real_write(fd, data[:10])  # half a row gets out, then the disk is full
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(os, "write", disk_full)
-    with pytest.raises(RecordsError, match="episodes.csv: cannot write \\(No space left on device\\); the file is as it was"):
+    with monkeypatch.context() as patch, pytest.raises(Exception) as info:  # os.write is back before pytest reports
+        patch.setattr(os, "write", disk_full)
         append_rows(path, [row | {"scene": 1}], EPISODE_COLUMNS)
+    assert info.type is RecordsError
+    assert "episodes.csv: cannot write (No space left on device); the file is as it was" in str(info.value)
     assert path.read_bytes() == before
 
 
