@@ -30,9 +30,10 @@ from perception.frame import look_at
 from perception.grasp_patches import grasp_patches
 from perception.grasp_types import Grasp
 from perception.grasps import GraspDetector
+from perception.task import TRAIN_SUITE_SEED
 
-GRASP_DATA_SUITE_SEED = 1_000_000
-"""The training suite (`agents.runners.training.TRAIN_SUITE_SEED`): the scorer learns on scenes no evaluation uses."""
+GRASP_DATA_SUITE_SEED = TRAIN_SUITE_SEED
+"""The scorer learns on the training suite, whose scenes no evaluation uses."""
 GRASP_DATA_COUNTS = (3, 5, 10, 15, 20)
 
 

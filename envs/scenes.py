@@ -13,19 +13,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from envs.objects import ObjectSpec
-from envs.simulation import SETTLING_SOLVER_ITERATIONS, WORKSPACE_HALF_EXTENT
+from envs.simulation import SETTLING_SOLVER_ITERATIONS
 from envs.world import SceneObject, World
-from perception.frame import look_at
+from perception.frame import look_at, ring_view
+from perception.task import MAX_OBJECTS, REACH_RADIUS, WORKSPACE_CENTRE, WORKSPACE_HALF_EXTENT
 
-MAX_OBJECTS = 30
-"""More than this does not fit a 0.5 m square without spilling off it."""
 OCCLUDED_BELOW = 0.9
 """A target candidate must have less than this fraction of its silhouette visible from the first view."""
 GRASPABLE_WIDTH = 0.07
 """A target candidate must be this narrow seen from above in its resting pose (the hand opens 8 cm and
 grasps need a few millimetres of slack each side): a sugar box lying flat is 89 mm wide and cannot be
 the target, one standing on end can."""
-WORKSPACE_CENTRE = np.array([0.0, 0.0, 0.04])
 VIEW_TRIES = 8
 """Random ring views tried for the first viewpoint before aiming one."""
 AIMED_TRIES = 24
@@ -169,7 +167,8 @@ def _aimed_views(world: World, rng: np.random.Generator, candidates: list[int]) 
         distance = rng.uniform(*VIEW_DISTANCE)
         eye = centres[c] + distance * np.array([np.cos(elevation) * direction[0],
                                                 np.cos(elevation) * direction[1], np.sin(elevation)])
-        views.append(look_at(eye, centres[c]))
+        if np.hypot(eye[0], eye[1]) <= REACH_RADIUS:  # the hand must be able to hold its camera there
+            views.append(look_at(eye, centres[c]))
     return views
 
 
@@ -177,10 +176,7 @@ def _ring_view(rng: np.random.Generator) -> np.ndarray:
     """A camera 0.55-0.65 m from the workspace centre, 40-60 degrees above the table, looking at it."""
     azimuth = rng.uniform(0.0, 2 * np.pi)
     elevation = np.radians(rng.uniform(40.0, 60.0))
-    distance = rng.uniform(*VIEW_DISTANCE)
-    eye = WORKSPACE_CENTRE + distance * np.array([np.cos(elevation) * np.cos(azimuth),
-                                                  np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
-    return look_at(eye, WORKSPACE_CENTRE)
+    return ring_view(WORKSPACE_CENTRE, azimuth, elevation, rng.uniform(*VIEW_DISTANCE))
 
 
 def visible_fractions(world: World, size: tuple[int, int] = (160, 120)) -> dict[int, float]:

@@ -27,8 +27,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-MOTION_LIMIT = 10
-"""The paper's motion budget (the env's default `max_motions`)."""
+from perception.task import MOTION_LIMIT
+
 REFERENCE = "vpg"
 """The method relative efficiency is divided by (the paper's Target-Oriented VPG)."""
 Z_95 = 1.959963984540054

@@ -30,6 +30,12 @@ def test_help_imports_nothing_heavy():
     assert "scene" in result.stdout and "agents" in result.stdout
 
 
+def test_no_arguments_prints_help_and_no_error_line(capsys):
+    code, out, err = run([], capsys)
+    assert code == 0 and "Usage: xpgrl" in out and "Commands" in out
+    assert err.strip() == "", err
+
+
 def test_agents_lists_every_registered_name(capsys):
     from agents.registry import AGENTS
 
@@ -110,6 +116,21 @@ def test_scene_writes_pictures(tmp_path, capsys):
     mask = cv2.imread(str(out / "target_mask.png"), cv2.IMREAD_GRAYSCALE)
     assert set(np.unique(mask)) <= {0, 255}
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
+    # nbv.png shows the view the agent's own perception would choose on this frame.
+    from agents.thresholds.priority import PriorityPerception
+    from envs.mechanical_search_env import MechanicalSearchEnv
+
+    env = MechanicalSearchEnv(num_objects=6, suite_seed=1)
+    try:
+        env.reset(options={"scene_index": 2})
+        agent_view = PriorityPerception()
+        agent_view.reset(env.frame())
+        nbv = agent_view.next_best_view()
+    finally:
+        env.close()
+    chosen = description["perception"]["nbv"]
+    assert chosen["chosen"] == nbv.index and chosen["scores"] == np.round(nbv.scores, 4).tolist()
+    assert np.allclose(chosen["pose"], nbv.pose, atol=1e-6)
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -138,10 +159,52 @@ def test_unwritable_output_is_refused(tmp_path, capsys):
     assert blocker.read_text() == "keep me"
 
 
-def test_bad_objects_dir(tmp_path, capsys):
-    code, _, err = run(["scene", "--objects", "3", "--objects-dir", str(tmp_path / "nope"),
+def test_an_output_folder_that_cannot_be_made_is_refused(capsys):
+    code, _, err = run(["scene", "--objects", "3", "--out", "/proc/xpgrl-out"], capsys)
+    assert code == 2 and "cannot write to /proc/xpgrl-out" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_folder_where_an_output_file_goes_moves_nothing(tmp_path, capsys):
+    out = tmp_path / "scene"
+    (out / "rgb.png").mkdir(parents=True)
+    (out / "rgb.png" / "mine.txt").write_text("keep me")
+    (out / "scene.json").write_text("an older run's")
+    code, _, err = run(["scene", "--objects", "3", "--out", str(out)], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "rgb.png is a folder in the way" in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["rgb.png", "scene.json"]  # nothing moved in
+    assert (out / "scene.json").read_text() == "an older run's" and (out / "rgb.png" / "mine.txt").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
+
+
+@pytest.mark.parametrize("command", [["scene"], ["eval", "--agent", "random"], ["demo", "--agent", "random"],
+                                     ["calibrate"], ["train", "--agent", "xpgrl"]])
+def test_every_command_takes_objects_dir_and_refuses_a_bad_one(tmp_path, capsys, command):
+    (tmp_path / "empty").mkdir()
+    code, _, err = run([*command, "--objects", "3", "--objects-dir", str(tmp_path / "empty"),
                         "--out", str(tmp_path / "o")], capsys)
-    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "holds no .obj" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_eval_on_a_folder_per_object_pack(tmp_path, capsys, caplog):
+    from object_packs import write_pack
+
+    from reports.records import load_episodes
+
+    pack = write_pack(tmp_path / "ycb")
+    argv = ["eval", "--agent", "fixed-threshold", "--objects", "3", "--scenes", "1", "--workers", "1",
+            "--image-size", "160x120", "--no-progress"]
+    code, out, err = run([*argv, "--objects-dir", str(pack), "--out", str(tmp_path / "pack")], capsys)
+    assert code == 0, err
+    assert [r.getMessage() for r in caplog.records if r.levelname == "WARNING"] == [
+        f"{pack / 'YcbNoVisual' / 'model.urdf'}: visual mesh textured_simple.obj is missing or unreadable; "
+        "drawing its collision mesh instead"]
+    assert "b3Warning" not in out and "b3Error" not in out
+    row = load_episodes(tmp_path / "pack" / "episodes.csv").iloc[0]
+    assert row.target in ("YcbBox", "YcbNoVisual")
+    code, _, err = run([*argv, "--out", str(tmp_path / "builtin")], capsys)
+    assert code == 0, err
+    assert load_episodes(tmp_path / "builtin" / "episodes.csv").config_hash.iloc[0] != row.config_hash
 
 
 def test_python_dash_m_runs():

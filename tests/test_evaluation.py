@@ -4,6 +4,7 @@ resuming a killed sweep, and one-line errors for bad input and damaged records."
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -87,6 +88,7 @@ def _without_wall_time(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     return load_episodes(out / "episodes.csv").drop(columns="wall_time_s"), load_steps(out / "steps.csv")
 
 
+@pytest.mark.slow
 def test_worker_count_does_not_change_records(tmp_path):
     # Without the next-best view every value must match exactly. (NBV poses still differ in the last
     # bit between processes: perception.tsdf averages target points in open3d's hash-map order.)
@@ -100,6 +102,7 @@ def test_worker_count_does_not_change_records(tmp_path):
     check_consistent(*one)
 
 
+@pytest.mark.slow
 def test_random_agent_draws_do_not_depend_on_workers(tmp_path):
     # begin_episode reseeds per scene, so the skill sequence is the same whatever ran before it.
     for workers in (1, 2):
@@ -111,6 +114,7 @@ def test_random_agent_draws_do_not_depend_on_workers(tmp_path):
     pd.testing.assert_frame_equal(e1, e2)
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_losing_or_repeating(tmp_path):
     out = tmp_path / "eval"
     argv = [sys.executable, "-m", "xpgrl_cli", "eval", "--agent", "random", "--objects", "3", "--scenes", "6",
@@ -149,15 +153,123 @@ def test_killed_sweep_resumes_without_losing_or_repeating(tmp_path):
     assert len(load_episodes(episodes)) == 7
 
 
-def test_resuming_with_other_weights_is_refused(tmp_path):
-    weights = tmp_path / "weights.safetensors"
-    weights.write_bytes(b"not really weights")
+def test_an_object_count_given_twice_is_refused(tmp_path):
+    with pytest.raises(EvaluationError, match="given twice"):
+        evaluate("random", {}, objects=(3, 3), scenes=1, workers=1, out=tmp_path / "eval", progress=False,
+                 image_size=SMALL)
+    assert not (tmp_path / "eval").exists()
+
+
+def test_a_checkpoint_for_an_agent_without_weights_is_refused(tmp_path):
+    with pytest.raises(EvaluationError, match="'random' has no weights"):
+        evaluate("random", {"checkpoint": tmp_path}, objects=(3,), scenes=1, workers=1, out=tmp_path / "eval",
+                 progress=False, image_size=SMALL)
+    assert not (tmp_path / "eval").exists()
+
+
+def test_a_torn_last_line_is_named_then_dropped_on_resume(tmp_path):
     out = tmp_path / "eval"
-    evaluate("random", {"checkpoint": weights}, objects=(3,), scenes=1, workers=1, out=out, progress=False,
-             image_size=SMALL)
-    assert len(load_episodes(out / "episodes.csv").checkpoint.iloc[0]) == 12
-    with pytest.raises(EvaluationError, match="another output folder"):
-        evaluate("random", {}, objects=(3,), scenes=2, workers=1, out=out, progress=False, image_size=SMALL)
+    evaluate("random", {}, objects=(3,), scenes=2, workers=1, out=out, progress=False, image_size=SMALL)
+    episodes, steps = out / "episodes.csv", out / "steps.csv"
+    whole = {path: path.read_bytes() for path in (episodes, steps)}
+    lines = len(whole[episodes].splitlines())
+    with open(episodes, "ab") as handle:  # a run stopped while writing scene 2's row
+        handle.write(b"random,3,2,0,Tr")
+    with open(steps, "ab") as handle:
+        handle.write(b"random,3")
+    with pytest.raises(RecordsError, match=rf"episodes.csv, line {lines + 1}: torn last line"):
+        load_episodes(episodes)
+    notes: list[str] = []
+    evaluate("random", {}, objects=(3,), scenes=3, workers=1, out=out, progress=False, image_size=SMALL,
+             notify=notes.append)
+    assert len(notes) == 2 and "episodes.csv" in notes[0] and f"line {lines + 1}" in notes[0] and "steps.csv" in notes[1]
+    after = load_episodes(episodes)
+    assert sorted(after.scene) == [0, 1, 2]
+    assert episodes.read_bytes().startswith(whole[episodes]) and steps.read_bytes().startswith(whole[steps])
+    check_consistent(after, load_steps(steps))
+
+
+def test_a_write_that_fails_part_way_leaves_the_file_as_it_was(tmp_path, monkeypatch):
+    path = tmp_path / "episodes.csv"
+    row = {c: "" for c in EPISODE_COLUMNS} | {"agent": "random", "objects": 3, "scene": 0, "suite_seed": 0}
+    append_rows(path, [row], EPISODE_COLUMNS)
+    before = path.read_bytes()
+    real_write = os.write
+
+    def disk_full(fd: int, data: bytes) -> int:
+        if len(data) > 10:
+            return real_write(fd, data[:10])  # half a row gets out, then the disk is full
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as patch, pytest.raises(Exception) as info:  # os.write is back before pytest reports
+        patch.setattr(os, "write", disk_full)
+        append_rows(path, [row | {"scene": 1}], EPISODE_COLUMNS)
+    assert info.type is RecordsError
+    assert "episodes.csv: cannot write (No space left on device); the file is as it was" in str(info.value)
+    assert path.read_bytes() == before
+
+
+def test_a_bad_cell_names_its_file_and_line(tmp_path):
+    path = tmp_path / "episodes.csv"
+    row = dict(zip(EPISODE_COLUMNS, ["random", 3, 0, 0, True, 1, "target_lifted", "a", 0.5, 1, 0, 0, 0, 0, 1.0, "", "",
+                                     "", ""], strict=True))
+    append_rows(path, [row, row | {"scene": 1, "objects": ""}], EPISODE_COLUMNS)
+    with pytest.raises(RecordsError, match="episodes.csv, line 3: column 'objects' holds ''"):
+        load_episodes(path)
+
+
+def test_a_billion_scenes_are_not_listed_up_front(tmp_path, monkeypatch):
+    from agents.runners import evaluation
+
+    seen: dict[str, object] = {}
+
+    def first_three(todo, total, workers, *rest) -> None:
+        seen.update(kind=type(todo), total=total, first=[next(todo) for _ in range(3)])
+        raise KeyboardInterrupt  # stop here, as Ctrl-C would
+
+    monkeypatch.setattr(evaluation, "_sweep", first_three)
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        evaluate("random", {}, objects=(3, 4), scenes=10**9, workers=1, out=tmp_path, progress=False, image_size=SMALL)
+    assert time.monotonic() - start < 10
+    assert seen["total"] == 2 * 10**9 and seen["first"] == [(3, 0), (3, 1), (3, 2)] and seen["kind"] is not list
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_sweep_cleanly_and_it_resumes(tmp_path):
+    out = tmp_path / "eval"
+    argv = [sys.executable, "-m", "xpgrl_cli", "eval", "--agent", "random", "--objects", "3", "--scenes", "8",
+            "--workers", "2", "--image-size", "160x120", "--no-progress", "--out", str(out)]
+    process = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               env=os.environ | {"PYTHONPATH": str(REPO)})
+    episodes = out / "episodes.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if episodes.exists() and len(episodes.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    time.sleep(1.0)  # a worker left behind would write its traceback now
+    assert process.returncode == 143, err
+    assert "Traceback" not in err and "BrokenPipe" not in err and len(err.strip().splitlines()) == 1, err
+    assert "stopped by SIGTERM" in err
+    before = load_episodes(episodes)
+    assert 1 <= len(before) < 8
+    evaluate("random", {}, objects=(3,), scenes=8, workers=1, out=out, progress=False, image_size=SMALL)
+    check_consistent(load_episodes(episodes), load_steps(out / "steps.csv"))
+
+
+def test_resuming_with_other_weights_is_refused(tmp_path):
+    out = tmp_path / "eval"
+    row = dict(zip(EPISODE_COLUMNS, ["xpgrl", 3, 0, 0, True, 1, "target_lifted", "a", 0.5, 1, 0, 0, 0, 0, 1.0,
+                                     "0123456789ab", ""], strict=False))
+    out.mkdir()
+    append_rows(out / "episodes.csv", [row], EPISODE_COLUMNS)
+    before = (out / "episodes.csv").read_text()
+    with pytest.raises(EvaluationError, match="checkpoint '0123456789ab', not '[0-9a-f]{12}'; use another output folder"):
+        evaluate("xpgrl", {}, objects=(3,), scenes=2, workers=1, out=out, progress=False, image_size=SMALL)
+    assert (out / "episodes.csv").read_text() == before
 
 
 def test_resuming_with_other_options_is_refused(tmp_path, capsys):
@@ -182,18 +294,82 @@ def test_options_id_names_what_differs_from_the_defaults():
     assert options_id("random", {"seed": 3}) == "seed=3"
 
 
-def test_episodes_csv_without_the_options_column_still_loads_and_grows(tmp_path):
-    older = [c for c in EPISODE_COLUMNS if c != "options"]
+@pytest.mark.parametrize("missing", [("options", "commit", "config_hash"), ("commit", "config_hash")])
+def test_episodes_csv_without_the_later_columns_still_loads_and_grows(tmp_path, missing):
+    older = [c for c in EPISODE_COLUMNS if c not in missing]
     path = tmp_path / "episodes.csv"
-    path.write_text(",".join(older) + "\nrandom,3,0,0,True,1,target_lifted,a,0.5,1,0,0,0,0,1.0,\n")
-    assert list(load_episodes(path).options) == [""] and recorded_keys(path) == {("random", 3, 0, 0)}
-    row = dict(zip(EPISODE_COLUMNS, ["fixed-threshold", 3, 0, 0, False, 2, "motion_limit", "b", 0.25, 1, 1, 0, 0,
-                                     0, 2.0, "", "tau1=0.3"], strict=True))
+    old_row = {"agent": "random", "objects": 3, "scene": 0, "suite_seed": 0, "success": True, "motions": 1,
+               "reason": "target_lifted", "target": "a", "target_visible_fraction": 0.5, "grasps": 1, "removals": 0,
+               "pushes": 0, "camera_moves": 0, "infeasible": 0, "wall_time_s": 1.0, "checkpoint": "", "options": ""}
+    path.write_text(",".join(older) + "\n" + ",".join(str(old_row.get(c, "")) for c in older) + "\n")
+    loaded = load_episodes(path)
+    assert list(loaded.options) == list(loaded.commit) == list(loaded.config_hash) == [""]
+    assert recorded_keys(path) == {("random", 3, 0, 0)}
+    row = old_row | {"agent": "fixed-threshold", "options": "tau1=0.3", "commit": "abc1234", "config_hash": "f" * 12}
     append_rows(path, [row], EPISODE_COLUMNS)
-    assert path.read_text().splitlines()[0] == ",".join(EPISODE_COLUMNS)  # rewritten with the column first
+    assert path.read_text().splitlines()[0] == ",".join(EPISODE_COLUMNS)  # rewritten with the columns first
     episodes = load_episodes(path)
     assert list(episodes.agent) == ["fixed-threshold", "random"] and list(episodes.options) == ["tau1=0.3", ""]
+    assert list(episodes.commit) == ["abc1234", ""]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_rows_record_the_commit_and_the_config_hash(tmp_path, monkeypatch):
+    from agents.runners import provenance
+
+    evaluate("random", {}, objects=(3,), scenes=1, workers=1, out=tmp_path, progress=False, image_size=SMALL)
+    row = load_episodes(tmp_path / "episodes.csv").iloc[0]
+    assert row.commit == provenance.source_commit() and re.fullmatch(r"[0-9a-f]{7,}(-dirty)?", row.commit)
+    assert row.config_hash == provenance.config_hash({"image_size": SMALL})
+    assert re.fullmatch(r"[0-9a-f]{12}", row.config_hash)
+    # The same in a fresh process; other when the image size or a perception constant changes.
+    fresh = subprocess.run([sys.executable, "-c", "from agents.runners.provenance import config_hash; "
+                            "print(config_hash({'image_size': (160, 120)}))"], cwd=REPO, capture_output=True,
+                           text=True, check=True, env=os.environ | {"PYTHONPATH": str(REPO)})
+    assert fresh.stdout.strip() == row.config_hash
+    assert provenance.config_hash({"image_size": (320, 240)}) != row.config_hash
+    import perception.task
+
+    monkeypatch.setattr(perception.task, "REACH_RADIUS", 0.7)
+    provenance._code_config.cache_clear()
+    try:
+        assert provenance.config_hash({"image_size": SMALL}) != row.config_hash
+    finally:
+        monkeypatch.undo()
+        provenance._code_config.cache_clear()
+
+
+def test_checkpoint_id_covers_weights_and_normalisation(tmp_path):
+    from agents.runners.evaluation import checkpoint_id
+
+    for name in ("weights.safetensors", "normalization.safetensors", "config.json", "provenance.json"):
+        (tmp_path / name).write_text(name)
+    first = checkpoint_id(tmp_path)
+    (tmp_path / "provenance.json").write_text("trained again, same result")
+    assert checkpoint_id(tmp_path) == first
+    (tmp_path / "normalization.safetensors").write_text("other statistics")
+    assert checkpoint_id(tmp_path) != first
+
+
+@pytest.mark.parametrize("column", ["commit", "config_hash"])
+def test_resuming_records_of_another_commit_or_config_is_refused(tmp_path, capsys, column):
+    out = tmp_path / "eval"
+    evaluate("random", {}, objects=(3,), scenes=1, workers=1, out=out, progress=False, image_size=SMALL)
+    path = out / "episodes.csv"
+    episodes = pd.read_csv(path, dtype=str, keep_default_na=False)
+    episodes[column] = "0000000"
+    episodes.to_csv(path, index=False)
+    before = path.read_text()
+    argv = ["eval", "--agent", "random", "--objects", "3", "--scenes", "2", "--workers", "1", "--image-size", "160x120",
+            "--no-progress", "--out", str(out)]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{column} '0000000'" in err and "--allow-mixed" in err
+    assert path.read_text() == before
+    code, _, err = run_cli([*argv, "--allow-mixed"], capsys)
+    assert code == 0, err
+    assert f"mix {column}s 0000000" in err
+    assert sorted(load_episodes(path)[column])[0] == "0000000" and len(load_episodes(path)) == 2
 
 
 @pytest.mark.parametrize("content", [
@@ -228,13 +404,16 @@ def test_eval_cli_prints_the_summary(tmp_path, capsys):
     (["--agent", "fixed-treshold"], "did you mean 'fixed-threshold'"),
     (["--agent", "random", "--objects", "5,x"], "comma-separated"),
     (["--agent", "random", "--objects", "0"], "between 1 and 30"),
+    (["--agent", "random", "--objects", "5,5"], "object count 5 is given twice"),
     (["--agent", "random", "--scenes", "0"], "scenes"),
     (["--agent", "random", "--workers", "0"], "workers"),
     (["--agent", "random", "--suite-seed", "-1"], "suite-seed"),
     (["--agent", "random", "--image-size", "640"], "WIDTHxHEIGHT"),
     (["--agent", "random", "--tau1", "0.3"], "--tau1 is for fixed-threshold"),
     (["--agent", "fixed-threshold", "--tau2", "1.5"], "tau2"),
-    (["--agent", "random", "--checkpoint", "/no/such/folder"], "does not exist"),
+    (["--agent", "xpgrl", "--checkpoint", "/no/such/folder"], "does not exist"),
+    (["--agent", "random", "--checkpoint", str(REPO / "agents" / "checkpoints" / "xpgrl")], "'random' has no weights"),
+    (["--agent", "fixed-threshold", "--checkpoint", "/no/such/folder"], "'fixed-threshold' has no weights"),
     (["--objects", "5"], "agent"),
 ])
 def test_eval_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, message):

@@ -124,10 +124,10 @@ def test_the_plot_is_a_png_with_one_series_per_method(tmp_path):
 def test_variants_are_never_pooled_and_provenance_columns_are_optional(tmp_path):
     old, new = tmp_path / "old", tmp_path / "new"
     old.mkdir(), new.mkdir()
-    append_rows(old / "episodes.csv", [episode("xpgrl", 5, s, True, 1, checkpoint="aaa") for s in range(3)], EPISODE_COLUMNS)
-    columns = (*EPISODE_COLUMNS, "commit", "config_hash")
+    before = tuple(c for c in EPISODE_COLUMNS if c not in ("commit", "config_hash"))  # a file from before provenance
+    append_rows(old / "episodes.csv", [episode("xpgrl", 5, s, True, 1, checkpoint="aaa") for s in range(3)], before)
     append_rows(new / "episodes.csv", [episode("xpgrl", 5, s, False, 10, checkpoint="bbb", commit="c0ffee", config_hash="h1")
-                                       for s in range(3)], columns)
+                                       for s in range(3)], EPISODE_COLUMNS)
     episodes = load_results([old, new]).episodes
     assert list(episodes.commit) == ["", "", "", "c0ffee", "c0ffee", "c0ffee"]
     cells = cell_statistics(episodes.assign(method=method_labels(episodes)), ("method", "agent", "objects"))

@@ -11,6 +11,7 @@ from xpgrl_cli import (
     agents_cmd,
     bench_cmd,
     calibrate_cmd,
+    compare_cmd,
     demo_cmd,
     eval_cmd,
     grasp_model_cmd,
@@ -31,6 +32,7 @@ app.command("calibrate")(calibrate_cmd.calibrate)
 app.command("eval")(eval_cmd.eval_command)
 app.command("demo")(demo_cmd.demo)
 app.command("train")(train_cmd.train)
+app.command("compare")(compare_cmd.compare)
 app.add_typer(grasp_model_cmd.app, name="grasp-model")
 
 
@@ -40,8 +42,15 @@ def main(argv: list[str] | None = None) -> None:
     try:
         code = command.main(args=argv, prog_name="xpgrl", standalone_mode=False)
     except typer.TyperException as error:  # typer's own click: usage errors, bad parameters
-        typer.echo(f"error: {error.format_message()}", err=True)
+        message = error.format_message()
+        if not message:  # `xpgrl` alone: the help is already printed, and nothing went wrong
+            sys.exit(0)
+        typer.echo(f"error: {message}", err=True)
         sys.exit(error.exit_code)
+    except OSError as error:  # a full disk, a folder that vanished: one line, not a traceback
+        where = f"{error.filename}: " if error.filename else ""
+        typer.echo(f"error: {where}{error.strerror or error}", err=True)
+        sys.exit(1)
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(130)

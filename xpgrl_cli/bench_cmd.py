@@ -6,9 +6,14 @@ from typing import Annotated
 
 import typer
 
+from perception.task import OBJECT_COUNTS
+
+DEFAULT_COUNTS = ",".join(map(str, OBJECT_COUNTS))
+"""The paper's object counts as a --objects default."""
+
 
 def bench(
-    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = "5,10,15,20",
+    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = DEFAULT_COUNTS,
     scenes: Annotated[int, typer.Option(help="Scenes per object count.", min=1)] = 3,
     steps: Annotated[int, typer.Option(help="Random motions per scene.", min=1)] = 6,
 ) -> None:
@@ -31,11 +36,14 @@ def bench(
 
 
 def parse_counts(text: str) -> list[int]:
-    """'5,10,20' -> [5, 10, 20]; each between 1 and 30."""
+    """'5,10,20' -> [5, 10, 20]; each between 1 and 30, none twice."""
     try:
         counts = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
         raise typer.BadParameter(f"object counts must be comma-separated whole numbers, got {text!r}") from None
     if not counts or any(not 1 <= n <= 30 for n in counts):
         raise typer.BadParameter(f"object counts must be between 1 and 30, got {text!r}")
+    twice = sorted({n for n in counts if counts.count(n) > 1})
+    if twice:
+        raise typer.BadParameter(f"object count {twice[0]} is given twice in {text!r}")
     return counts

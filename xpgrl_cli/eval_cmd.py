@@ -7,8 +7,8 @@ from typing import Annotated, Any
 
 import typer
 
-from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import writable_dir
+from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
+from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, writable_dir
 
 THRESHOLD_AGENTS = ("fixed-threshold",)
 """Agents whose constant thresholds --tau1/--tau2/--tau2-unseen and grasp scorer --scorer set."""
@@ -40,6 +40,10 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
         raise typer.BadParameter(f"no checkpoint shipped for {agent!r}; {train_hint(agent)}")
     options: dict[str, Any] = {}
     if checkpoint is not None:
+        from agents.runners.evaluation import takes_checkpoint
+
+        if not takes_checkpoint(agent):
+            raise typer.BadParameter(f"agent {agent!r} has no weights; --checkpoint is only for learned agents")
         if not checkpoint.exists():
             raise typer.BadParameter(f"--checkpoint {checkpoint} does not exist")
         options["checkpoint"] = checkpoint
@@ -67,7 +71,7 @@ def preset_suite(preset: str, objects: str, suite_seed: int, scenes: int | None)
         check_preset(preset)
     except ValueError as error:
         raise typer.BadParameter(str(error)) from None
-    if objects not in ("5,10,15,20", str(PRESET_OBJECTS)) or suite_seed != 0:
+    if objects not in (DEFAULT_COUNTS, str(PRESET_OBJECTS)) or suite_seed != 0:
         raise typer.BadParameter(f"--preset fixes the scene ({PRESET_OBJECTS} objects, suite seed "
                                  f"{PRESET_SUITE_SEEDS[preset]}); leave out --objects and --suite-seed")
     return (PRESET_OBJECTS,), PRESET_SUITE_SEEDS[preset], PRESET_REPEATS if scenes is None else scenes
@@ -92,7 +96,7 @@ ImageSizeOption = Annotated[str, typer.Option(help="Eye-in-hand camera WIDTHxHEI
 def eval_command(
     agent: AgentOption,
     checkpoint: CheckpointOption = None,
-    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = "5,10,15,20",
+    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = DEFAULT_COUNTS,
     scenes: Annotated[int | None, typer.Option(
         help="Scenes per object count (indices 0..N-1); default 100, or a preset's 5 repeats.", min=1)] = None,
     suite_seed: SuiteSeedOption = 0,
@@ -107,13 +111,17 @@ def eval_command(
     tau2_unseen: Tau2UnseenOption = None,
     scorer: ScorerOption = None,
     image_size: ImageSizeOption = "640x480",
+    objects_dir: ObjectsDirOption = None,
     progress: Annotated[bool, typer.Option(help="Show a progress bar on stderr.")] = True,
+    allow_mixed: Annotated[bool, typer.Option(help="Add to records made by another commit or env/perception "
+                                                   "configuration (the rows keep theirs).")] = False,
 ) -> None:
     """Play every (object count, scene) pair, appending to OUT/episodes.csv and OUT/steps.csv.
 
     Episodes already in OUT (same agent, objects, scene, suite seed) are skipped: a sweep resumes.
     --preset paper-scene-K plays that preset's repeats; its rows have objects 9 and the preset's suite seed.
-    An OUT whose records of this agent and suite seed used other weights or options (--tau1, --tau2, ...) is refused.
+    An OUT whose records of this agent and suite seed used other weights or options (--tau1, --tau2, ...) is refused,
+    and so is one whose records came from another commit or configuration, unless --allow-mixed.
     """
     counts = parse_counts(objects)
     if preset is not None:
@@ -122,17 +130,28 @@ def eval_command(
     size = parse_image_size(image_size)
     options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, scorer)
     writable_dir(out)
+    checked_objects_dir(objects_dir)
     from rich.console import Console
     from rich.table import Table
 
-    from agents.runners.evaluation import EvaluationError, evaluate
-    from reports.records import RecordsError
+    from agents.runners.evaluation import EvaluationError, Stopped, evaluate
+    from reports.records import RecordsError, load_episodes
 
     try:
         table = evaluate(agent, options, objects=counts, scenes=scenes, suite_seed=suite_seed, workers=workers,
-                         out=out, progress=progress, image_size=size)
+                         out=out, progress=progress, image_size=size, allow_mixed=allow_mixed, objects_dir=objects_dir)
     except (RecordsError, EvaluationError) as error:
         raise typer.BadParameter(str(error)) from None
+    except Stopped:
+        typer.echo(f"stopped by SIGTERM; the finished episodes are in {out}: run the same command to resume", err=True)
+        raise typer.Exit(143) from None
+    if allow_mixed:
+        recorded = load_episodes(out / "episodes.csv")
+        for column in ("commit", "config_hash"):
+            values = sorted(set(recorded[column]))
+            if len(values) > 1:
+                typer.echo(f"note: the records in {out} mix {column}s {', '.join(v or '(not recorded)' for v in values)}",
+                           err=True)
     view = Table("objects", "episodes", "success %", "mean motions", "efficiency", "eff., failures at limit",
                  title=f"{agent}, {preset or f'suite seed {suite_seed}'}", caption="efficiency = success % / mean motions")
     for row in table.itertuples(index=False):

@@ -8,9 +8,8 @@ from typing import Annotated
 
 import typer
 
-from xpgrl_cli.options import staged_output, writable_dir
-
-MAX_OBJECTS = 30  # mirrors envs.scenes.MAX_OBJECTS without importing the simulator for --help
+from perception.task import MAX_OBJECTS
+from xpgrl_cli.options import ObjectsDirOption, staged_output, writable_dir
 
 
 def scene(
@@ -19,7 +18,7 @@ def scene(
     scene_index: Annotated[int, typer.Option("--scene", help="Scene index within the suite.", min=0)] = 0,
     suite_seed: Annotated[int, typer.Option(help="Seed of the scene suite.", min=0)] = 0,
     target: Annotated[str | None, typer.Option(help="Catalogue name of the target (default: a random occluded object).")] = None,
-    objects_dir: Annotated[Path | None, typer.Option(help="Folder of your own .obj/.stl/.urdf objects.")] = None,
+    objects_dir: ObjectsDirOption = None,
     out: Annotated[Path, typer.Option(help="Folder for the pictures.")] = Path("runs/scene"),
 ) -> None:
     """Build scene (objects, scene, suite seed) and write what the first view shows and what perception makes of it.
@@ -29,6 +28,7 @@ def scene(
     overview (third person) as PNG, and scene.json with the numbers.
     """
     writable_dir(out)
+    from agents.thresholds.priority import PriorityPerception
     from envs.mechanical_search_env import OVERVIEW_POSE, MechanicalSearchEnv
     from envs.objects import ObjectCatalogueError
     from perception.pictures import write_frame_pictures, write_png
@@ -41,9 +41,14 @@ def scene(
     try:
         _, info = env.reset(options={"scene_index": scene_index})
         frame = env.frame()
+        # The agent's own perception: its scores, its fused map, its next-best-view choice.
+        seen = PriorityPerception()
+        seen.reset(frame)
+        assert seen.summary is not None and seen.tsdf is not None
         with staged_output(out) as scratch:
             write_frame_pictures(frame, scratch)
-            perception = write_perception_pictures(frame, scratch)
+            perception = write_perception_pictures(frame, scratch, seen.grasps, seen.summary, seen.tsdf,
+                                                   seen.next_best_view(), seen.nbv_render_size)
             overview = env.world.overview(OVERVIEW_POSE, env.intrinsics)
             write_png(scratch / "overview.png", overview.rgb)
             assert env.scene is not None

@@ -17,6 +17,8 @@ import cv2
 import numpy as np
 
 from agents.runners.evaluation import Row, build_agent, options_id, run_episode, weights_id
+from agents.runners.provenance import config_hash, source_commit
+from agents.thresholds.priority import Branch, choose_branch
 
 PANEL_SIZE = (320, 240)
 """(width, height) of each of the two pictures: a 10-step GIF stays around 1-2 MB."""
@@ -47,16 +49,19 @@ def explain(step: Row, names: dict[int, str], why: str = "") -> list[str]:
     lines = []
     q_target, q_occlude, tau1, tau2 = step["q_target"], step["q_occlude"], step["tau1"], step["tau2"]
     if q_target is not None and tau1 is not None:
-        # Algorithm 1: grasp the target if Q_target clears tau1, else remove an occluder if Q_occlude clears tau2.
-        grasp = q_target >= tau1
+        # What Algorithm 1 (the agent's own `choose_branch`) says, and what the agent did (its recorded branch).
+        rule = choose_branch(q_target, q_occlude, tau1, tau2)
+        grasp = rule is Branch.GRASP_TARGET
         lines.append(f"Q_target {q_target:.2f} {'>=' if grasp else '<'} tau1 {tau1:.2f} -> "
                      + ("grasp the target" if grasp else "not grasping the target"))
         if grasp:
             lines.append(f"Q_occlude {q_occlude:.2f} vs tau2 {tau2:.2f}: not needed")
         else:
-            remove = q_occlude >= tau2
+            remove = rule is Branch.REMOVE_OCCLUDER
             lines.append(f"Q_occlude {q_occlude:.2f} {'>=' if remove else '<'} tau2 {tau2:.2f} -> "
                          + ("remove an occluder" if remove else "move to the next-best view"))
+        if step["branch"] and step["branch"] != rule.value:
+            lines.append(f"{rule.value} unavailable: fell back to {step['branch']}")
     elif q_target is not None:
         lines.append(f"Q_target {q_target:.2f}, Q_occlude {q_occlude:.2f} (no thresholds: the agent picks the skill)")
     acted_on = step["acted_on"]
@@ -100,16 +105,19 @@ def compose(camera: Snapshot, overview: Snapshot, camera_label: str, overview_la
 
 
 def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, scene: int, suite_seed: int,
-                out: Path, image_size: tuple[int, int] = (640, 480)) -> dict[str, Any]:
-    """Play one episode and write `demo.gif`, `demo.json` and `steps/step_XX.png` into `out`; returns the JSON."""
+                out: Path, image_size: tuple[int, int] = (640, 480), objects_dir: Path | None = None) -> dict[str, Any]:
+    """Play one episode and write `demo.gif`, `demo.json` and `steps/step_XX.png` into `out`; returns the JSON.
+
+    `objects_dir` replaces the built-in object catalogue (`envs.objects.load_objects_dir`).
+    """
     import imageio.v3 as iio
 
     from envs.mechanical_search_env import MechanicalSearchEnv
     from perception.pictures import write_png
 
     agent = build_agent(agent_name, agent_options)
-    env = MechanicalSearchEnv(num_objects=objects, suite_seed=suite_seed, image_size=image_size,
-                              render_mode="rgb_array")
+    env_options = {"image_size": tuple(image_size)} | ({"objects_dir": str(objects_dir)} if objects_dir else {})
+    env = MechanicalSearchEnv(num_objects=objects, suite_seed=suite_seed, render_mode="rgb_array", **env_options)
     snapshots: list[Snapshot] = []
     reasons: list[str] = []  # per motion, why the object acted on was an occluder
 
@@ -122,7 +130,8 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
     try:
         episode, steps = run_episode(agent, agent.wrap(env), objects, scene, suite_seed,
                                      weights_id(agent, agent_options), observer=observe,
-                                     options=options_id(agent_name, agent_options))
+                                     options=options_id(agent_name, agent_options), commit=source_commit(),
+                                     config=config_hash(env_options))
         assert env.scene is not None
         names = {o.object_id: o.name for o in env.scene.objects}
         target_id, max_motions = env.scene.target_id, env.max_motions

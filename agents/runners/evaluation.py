@@ -20,10 +20,11 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +32,20 @@ import numpy as np
 import pandas as pd
 
 from agents.common.processes import SINGLE_THREADED, environment
+from agents.protocol import Agent
 from agents.registry import agent_class, check_name, make_agent
+from agents.runners.provenance import config_hash, source_commit
+from perception.task import OBJECT_COUNTS
 from reports.metrics import metrics
-from reports.records import EPISODE_COLUMNS, STEP_COLUMNS, append_rows, drop_unrecorded_steps, load_episodes, recorded_keys
+from reports.records import (
+    EPISODE_COLUMNS,
+    STEP_COLUMNS,
+    append_rows,
+    drop_torn_line,
+    drop_unrecorded_steps,
+    load_episodes,
+    recorded_keys,
+)
 
 EPISODES_FILE = "episodes.csv"
 STEPS_FILE = "steps.csv"
@@ -48,23 +60,35 @@ class EvaluationError(ValueError):
     """A sweep that cannot run as asked (nothing to do, other weights or options in the records, a busy folder)."""
 
 
+class Stopped(Exception):
+    """SIGTERM stopped the sweep; every episode finished before it is recorded."""
+
+
 def episode_seed(objects: int, scene: int, suite_seed: int) -> int:
     """The seed handed to `agent.begin_episode`: a function of the scene only."""
     return int(np.random.SeedSequence([suite_seed, objects, scene]).generate_state(1)[0])
 
 
-def checkpoint_id(checkpoint: str | Path | None) -> str:
-    """First 12 hex digits of the sha256 of the weights ("" without a checkpoint).
+CHECKPOINT_FILES = ("weights.safetensors", "normalization.safetensors", "config.json")
+"""What a checkpoint folder's id covers: the weights, the normalisation statistics and the network config
+(not `provenance.json` or the optimiser state, which do not change what the agent does)."""
 
-    A file is hashed as it is; a folder by its `weights.safetensors`, or else by all its files and their names.
+
+def checkpoint_id(checkpoint: str | Path | None) -> str:
+    """First 12 hex digits of a sha256 over the checkpoint's files ("" without a checkpoint).
+
+    A checkpoint folder (one with `weights.safetensors`) is hashed by CHECKPOINT_FILES, names included, so
+    new normalisation statistics make a new id; a file is hashed as it is; another folder by all its files.
     """
     if checkpoint is None:
         return ""
     path = Path(checkpoint)
-    if (path / "weights.safetensors").is_file():
-        path = path / "weights.safetensors"
+    if (path / CHECKPOINT_FILES[0]).is_file():
+        files = [path / name for name in CHECKPOINT_FILES if (path / name).is_file()]
+    else:
+        files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
     digest = hashlib.sha256()
-    for file in [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file()):
+    for file in files:
         if file != path:
             digest.update(file.relative_to(path).as_posix().encode())
         with open(file, "rb") as handle:
@@ -73,12 +97,24 @@ def checkpoint_id(checkpoint: str | Path | None) -> str:
     return digest.hexdigest()[:12]
 
 
+def takes_checkpoint(agent_name: str) -> bool:
+    """Whether the agent has weights to load: its constructor takes a `checkpoint`."""
+    return "checkpoint" in inspect.signature(agent_class(agent_name)).parameters
+
+
 def build_agent(agent_name: str, options: Mapping[str, Any]) -> Any:
-    """`make_agent`, with what its constructor refuses (a bad checkpoint, bad thresholds) as EvaluationError."""
+    """`make_agent`, with what its constructor refuses (a bad checkpoint, bad thresholds) as EvaluationError.
+
+    A checkpoint for an agent without weights is refused too, rather than ignored and hashed into the records.
+    """
+    if options.get("checkpoint") is not None and not takes_checkpoint(agent_name):
+        raise EvaluationError(f"agent {agent_name!r} has no weights; --checkpoint is only for learned agents")
     try:
         agent = make_agent(agent_name, **options)
     except ValueError as error:
         raise EvaluationError(str(error)) from None
+    if not isinstance(agent, Agent):
+        raise EvaluationError(f"agent {agent_name!r} lacks the Agent protocol's name, wrap and predict")
     if getattr(agent, "name", None) != agent_name:  # records are keyed by the agent's own name
         raise EvaluationError(f"agent {agent_name!r} calls itself {getattr(agent, 'name', None)!r}")
     return agent
@@ -110,11 +146,12 @@ def options_id(agent_name: str, options: Mapping[str, Any]) -> str:
 
 
 def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int, checkpoint: str = "",
-                observer: Observer | None = None, options: str = "") -> tuple[Row, list[Row]]:
+                observer: Observer | None = None, options: str = "", commit: str = "",
+                config: str = "") -> tuple[Row, list[Row]]:
     """Play scene (objects, scene, suite_seed) with `agent` on its wrapped `env`; returns (episode row, step rows).
 
-    `checkpoint` and `options` are the row's `weights_id` and `options_id`. `observer(info)` (for demos) is
-    called after the reset and after every motion.
+    `checkpoint` and `options` are the row's `weights_id` and `options_id`, `commit` and `config` its
+    `source_commit` and `config_hash`. `observer(info)` (for demos) is called after the reset and after every motion.
     """
     start = time.perf_counter()
     if hasattr(agent, "begin_episode"):
@@ -143,7 +180,7 @@ def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int,
         "success": bool(info["success"]), "motions": len(steps), "reason": info["reason"],
         "target": first["target_name"], "target_visible_fraction": float(first["target_visible_fraction"]),
         **counts, "wall_time_s": round(time.perf_counter() - start, 3), "checkpoint": checkpoint,
-        "options": options,
+        "options": options, "commit": commit, "config_hash": config,
     }
     return episode, steps
 
@@ -172,6 +209,16 @@ class _Setup:
     checkpoint: str = ""
     options: str = ""
     """`options_id(agent_name, agent_options)`, recorded with every episode."""
+    commit: str = ""
+    """`source_commit()` of the parent process, recorded with every episode."""
+    config: str = ""
+    """`config_hash` of the envs the workers build, recorded with every episode."""
+    objects_dir: str | None = None
+    """A folder of user objects instead of the built-in catalogue."""
+
+    def env_options(self) -> dict[str, Any]:
+        """What `MechanicalSearchEnv` is built with besides the object count and suite (what `config_hash` covers)."""
+        return {"image_size": self.image_size} | ({"objects_dir": self.objects_dir} if self.objects_dir else {})
 
 
 class _Runner:
@@ -187,11 +234,12 @@ class _Runner:
 
         if objects not in self.envs:
             self.envs[objects] = MechanicalSearchEnv(num_objects=objects, suite_seed=self.setup.suite_seed,
-                                                     image_size=self.setup.image_size)
+                                                     **self.setup.env_options())
         # Wrap per episode: an agent keeps a handle on the env it last wrapped.
         env = self.agent.wrap(self.envs[objects])
-        return run_episode(self.agent, env, objects, scene, self.setup.suite_seed, self.setup.checkpoint,
-                           options=self.setup.options)
+        setup = self.setup
+        return run_episode(self.agent, env, objects, scene, setup.suite_seed, setup.checkpoint, options=setup.options,
+                           commit=setup.commit, config=setup.config)
 
     def close(self) -> None:
         for env in self.envs.values():
@@ -218,32 +266,62 @@ def _work(episode: tuple[int, int]) -> tuple[Row, list[Row]]:
     return _WORKER.run(*episode)
 
 
-def _play(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: Any,
+def _play(todo: Iterable[tuple[int, int]], workers: int, setup: _Setup, agent: Any,
           record: Callable[[tuple[Row, list[Row]]], None]) -> None:
     """Play `todo` in this process (one worker) or on `workers` spawned processes, recording results as they come.
 
-    Spawn, not fork: a forked child of a process that has run open3d/OpenMP can deadlock.
+    Spawn, not fork: a forked child of a process that has run open3d/OpenMP can deadlock. SIGTERM raises
+    Stopped here, so the workers are terminated before they could write to a parent that is gone.
     """
-    if workers == 1:
-        runner = _Runner(setup, agent)
+    with _sigterm_stops():
+        if workers == 1:
+            runner = _Runner(setup, agent)
+            try:
+                for objects, scene in todo:
+                    record(runner.run(objects, scene))
+            finally:
+                runner.close()
+            return
+        with environment(**SINGLE_THREADED):
+            pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(setup,))
         try:
-            for objects, scene in todo:
-                record(runner.run(objects, scene))
+            for result in pool.imap_unordered(_work, todo):
+                record(result)
+        except BaseException:  # an error, Ctrl-C, SIGTERM: stop now, keeping what is recorded
+            pool.terminate()
+            raise
+        else:
+            pool.close()
         finally:
-            runner.close()
+            pool.join()
+
+
+@contextmanager
+def _sigterm_stops() -> Iterator[None]:
+    """SIGTERM raises Stopped in the main thread while the block runs (other threads cannot set handlers)."""
+    def stop(signum: int, frame: Any) -> None:
+        raise Stopped("stopped by SIGTERM")
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
         return
-    with environment(**SINGLE_THREADED):
-        pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(setup,))
+
+    previous = signal.signal(signal.SIGTERM, stop)
     try:
-        for result in pool.imap_unordered(_work, todo):
-            record(result)
-    except BaseException:  # an error, Ctrl-C: stop now, keeping what is recorded
-        pool.terminate()
-        raise
-    else:
-        pool.close()
+        yield
     finally:
-        pool.join()
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGTERM and SIGINT while the block runs (delivered right after), so a row is not cut by Stopped."""
+    held = {signal.SIGTERM, signal.SIGINT}
+    signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
 
 @contextmanager
@@ -258,35 +336,53 @@ def _exclusive(out: Path) -> Iterator[None]:
 
 
 def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
-             objects: Sequence[int] = (5, 10, 15, 20), scenes: int = 100, suite_seed: int = 0,
+             objects: Sequence[int] = OBJECT_COUNTS, scenes: int = 100, suite_seed: int = 0,
              workers: int | None = None, out: Path = Path("runs/eval"), progress: bool = True,
-             image_size: tuple[int, int] = (640, 480), on_episode: Callable[[Row], None] | None = None) -> pd.DataFrame:
+             image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False, objects_dir: str | Path | None = None,
+             notify: Callable[[str], None] = lambda message: print(f"note: {message}", file=sys.stderr),
+             on_episode: Callable[[Row], None] | None = None) -> pd.DataFrame:
     """Play scenes 0..scenes-1 at each object count, skipping episodes already in `out/episodes.csv`.
 
-    `workers` defaults to the cores available; `on_episode(row)` is called after each episode is recorded
-    (for a caller's own progress display). Returns the sweep's `summary`. Raises UnknownAgentError,
-    RecordsError (a damaged or foreign records file; nothing is written), EvaluationError, or what the
-    agent's constructor raises for bad options.
+    `workers` defaults to the cores available; `objects_dir` replaces the built-in catalogue. Records of
+    `out` made by another commit or configuration are refused unless `allow_mixed`. A torn last line (a run
+    stopped while writing it) is dropped before anything is appended, and `notify` is told. `on_episode(row)`
+    is called after each episode is recorded (for a caller's own progress display). Returns the sweep's
+    `summary`. Raises UnknownAgentError, RecordsError (a damaged or foreign records file; nothing is
+    written), EvaluationError, or what the agent's constructor raises for bad options.
     """
     check_name(agent_name)
     if not objects or scenes < 1 or (workers is not None and workers < 1):
         raise EvaluationError(f"nothing to evaluate: objects={list(objects)}, scenes={scenes}, workers={workers}")
+    if len(set(objects)) != len(objects):  # each episode would be played, and recorded, twice
+        raise EvaluationError(f"an object count is given twice: objects={list(objects)}")
     out = Path(out)
     episodes_path, steps_path = out / EPISODES_FILE, out / STEPS_FILE
-    done = recorded_keys(episodes_path)
+    done = recorded_keys(episodes_path, skip_torn=True)  # a torn last line is no episode; it goes below
     options = dict(agent_options or {})
     agent = build_agent(agent_name, options)  # bad options fail here, before any worker starts
     setup = _Setup(agent_name, options, suite_seed, tuple(image_size), weights_id(agent, options),
-                   options_id(agent_name, options))
+                   options_id(agent_name, options), objects_dir=None if objects_dir is None else str(objects_dir))
+    setup = replace(setup, commit=source_commit(), config=config_hash(setup.env_options()))
     if done:
-        _check_same_agent(load_episodes(episodes_path), setup)
-    todo = [(n, s) for n in objects for s in range(scenes) if (agent_name, n, s, suite_seed) not in done]
-    if todo:
+        recorded = load_episodes(episodes_path, skip_torn=True)
+        _check_same_agent(recorded, setup)
+        if not allow_mixed:
+            _check_same_code(recorded, setup)
+    # Lazily: --scenes may be far more than fit in memory as a list.
+    todo = ((n, s) for n in objects for s in range(scenes) if (agent_name, n, s, suite_seed) not in done)
+    remaining = len(objects) * scenes - sum(a == agent_name and seed == suite_seed and n in objects and s < scenes
+                                            for a, n, s, seed in done)
+    if remaining:
         out.mkdir(parents=True, exist_ok=True)
         with _exclusive(out):
+            for path, columns in ((episodes_path, EPISODE_COLUMNS), (steps_path, STEP_COLUMNS)):
+                line = drop_torn_line(path, columns)
+                if line is not None:
+                    notify(f"dropped the torn last line {line} of {path} (a run stopped while writing it)")
             drop_unrecorded_steps(steps_path, done)  # validates steps.csv too
-            _sweep(todo, min(workers or len(os.sched_getaffinity(0)), len(todo)), setup, agent, out, progress, on_episode)
-    return summary(load_episodes(episodes_path), agent_name, objects, scenes, suite_seed)
+            _sweep(todo, remaining, min(workers or len(os.sched_getaffinity(0)), remaining), setup, agent, out, progress,
+                   on_episode)
+    return summary(load_episodes(episodes_path, skip_torn=True), agent_name, objects, scenes, suite_seed)
 
 
 def _check_same_agent(episodes: pd.DataFrame, setup: _Setup) -> None:
@@ -300,19 +396,30 @@ def _check_same_agent(episodes: pd.DataFrame, setup: _Setup) -> None:
                                   f"not {mine_value or empty!r}; use another output folder")
 
 
-def _sweep(todo: Sequence[tuple[int, int]], workers: int, setup: _Setup, agent: Any, out: Path,
+def _check_same_code(episodes: pd.DataFrame, setup: _Setup) -> None:
+    """Every row of the folder must come from this commit and configuration (the key has neither)."""
+    for column, what in (("commit", "commit"), ("config", "config_hash")):
+        mine = getattr(setup, column)
+        others = sorted(set(episodes[what]) - {mine})
+        if others:
+            raise EvaluationError(f"the records hold episodes of {what} {others[0] or '(not recorded)'!r}, not {mine!r} "
+                                  "(this code); use another output folder, or --allow-mixed to add to it")
+
+
+def _sweep(todo: Iterable[tuple[int, int]], total: int, workers: int, setup: _Setup, agent: Any, out: Path,
            progress: bool, on_episode: Callable[[Row], None] | None = None) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=Console(stderr=True), disable=not progress) as bar:
-        task = bar.add_task(f"{setup.agent_name} ({workers} worker{'s' if workers > 1 else ''})", total=len(todo))
+        task = bar.add_task(f"{setup.agent_name} ({workers} worker{'s' if workers > 1 else ''})", total=total)
 
         def record(result: tuple[Row, list[Row]]) -> None:
             episode, steps = result
-            append_rows(out / STEPS_FILE, steps, STEP_COLUMNS)  # steps first: orphans are dropped on resume
-            append_rows(out / EPISODES_FILE, [episode], EPISODE_COLUMNS)
+            with _signals_held():
+                append_rows(out / STEPS_FILE, steps, STEP_COLUMNS)  # steps first: orphans are dropped on resume
+                append_rows(out / EPISODES_FILE, [episode], EPISODE_COLUMNS)
             bar.advance(task)
             if on_episode is not None:
                 on_episode(episode)
