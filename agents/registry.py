@@ -26,28 +26,42 @@ class AgentEntry:
     summary: str
     checkpoint: str | None = None
     """Folder in `SHIPPED_CHECKPOINTS` the agent loads when no checkpoint is given; None if it needs no weights."""
+    trainer: str | None = None
+    """How `xpgrl train` trains it: one of TRAINERS, None if it learns nothing."""
+
+
+TRAINERS = {"ppo": "agents.runners.training (Stable-Baselines3 PPO)",
+            "offpolicy": "agents.runners.offpolicy (pixel-wise Q-learning with replay)"}
+"""Trainer names an entry may give, and where each is written."""
 
 
 AGENTS: dict[str, AgentEntry] = {
     "xpgrl": AgentEntry("agents.thresholds.xpgrl:XPGRLAgent",
                         "PPO outputs thresholds (tau1, tau2); Algorithm 1 picks grasp / remove occluder / NBV",
-                        checkpoint="xpgrl"),
+                        checkpoint="xpgrl", trainer="ppo"),
     "xpgrl-no-pg": AgentEntry("agents.thresholds.ablations:NoPriorityGuidanceAgent",
                               "ablation: the same network picks the primitive directly (no priority guidance)",
-                              checkpoint="xpgrl-no-pg"),
+                              checkpoint="xpgrl-no-pg", trainer="ppo"),
     "xpgrl-no-nbv": AgentEntry("agents.thresholds.ablations:NoNBVAgent",
                                "ablation: thresholds, NBV disabled; nothing feasible = failure",
-                               checkpoint="xpgrl-no-nbv"),
-    "vpg": AgentEntry("agents.vpg:TargetOrientedVPGAgent",
-                      "Target-Oriented VPG: push and grasp pixel-wise Q-maps with the target mask"),
-    "hierarchical": AgentEntry("agents.hierarchical:HierarchicalAgent",
-                               "Hierarchical Policy Learning (Zenkri et al. 2022)"),
-    "mpgnet": AgentEntry("agents.mpgnet:MPGNetAgent",
-                         "MPGNet (Li et al. 2024): move, push, grasp Q-maps with heuristic selection"),
+                               checkpoint="xpgrl-no-nbv", trainer="ppo"),
+    "vpg": AgentEntry("agents.pixelwise.vpg:TargetOrientedVPGAgent",
+                      "Target-Oriented VPG: push and grasp pixel-wise Q-maps with the target mask",
+                      checkpoint="vpg", trainer="offpolicy"),
+    "hierarchical": AgentEntry("agents.pixelwise.hierarchical:HierarchicalAgent",
+                               "Hierarchical Policy Learning (Zenkri et al. 2022): learned high level over push/grasp Q-maps",
+                               checkpoint="hierarchical", trainer="offpolicy"),
+    "mpgnet": AgentEntry("agents.pixelwise.mpgnet:MPGNetAgent",
+                         "MPGNet (Li et al. 2024): move, push, grasp Q-maps with heuristic selection",
+                         checkpoint="mpgnet", trainer="offpolicy"),
     "fixed-threshold": AgentEntry("agents.thresholds.references:FixedThresholdAgent",
                                   "Algorithm 1 with constant thresholds"),
     "random": AgentEntry("agents.thresholds.references:RandomAgent", "a random feasible primitive: the floor"),
 }
+
+
+TRAINABLE: tuple[str, ...] = tuple(name for name, entry in AGENTS.items() if entry.trainer is not None)
+"""Agents `xpgrl train` trains."""
 
 
 class UnknownAgentError(ValueError):
@@ -82,9 +96,15 @@ def status(name: str) -> str:
     return READY if has_shipped_checkpoint(name) else NEEDS_CHECKPOINT
 
 
+def trainer(name: str) -> str | None:
+    """The trainer of a registered agent (a key of TRAINERS), None if it learns nothing."""
+    return AGENTS[check_name(name)].trainer
+
+
 def train_hint(name: str) -> str:
     """How to get a checkpoint for an agent without a shipped one, and how to pass it."""
-    return (f"train one with `xpgrl train --agent {name} --steps 10000 --seed 0` and pass "
+    steps = 10000 if trainer(name) == "ppo" else 2000
+    return (f"train one with `xpgrl train --agent {name} --steps {steps} --seed 0` and pass "
             f"--checkpoint runs/{name}-seed0/final")
 
 

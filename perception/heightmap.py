@@ -34,6 +34,8 @@ class Heightmap:
     """((xmin, xmax), (ymin, ymax)) in metres."""
     resolution: float
     """Cell size in metres."""
+    instance: np.ndarray | None = None
+    """(H, W) int32 instance id of the highest point (0: table or unobserved); None if not computed."""
 
     def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """World x of each column and y of each row."""
@@ -56,27 +58,29 @@ def heightmap(frame: Frame, bounds: Bounds = WORKSPACE, resolution: float = 0.00
     valid = frame.depth > 0
     points = frame.points_world(valid)
     colors = frame.rgb[valid]
-    is_target = frame.instance[valid] == frame.target_id
+    ids = frame.instance[valid].astype(np.int32)
 
     # Cell of each point; drop those outside the workspace.
     j = np.floor((points[:, 0] - xmin) / resolution).astype(np.int64)
     i = np.floor((points[:, 1] - ymin) / resolution).astype(np.int64)
     inside = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
     cell, z = i[inside] * cols + j[inside], points[inside, 2].astype(np.float32)
-    colors, is_target = colors[inside], is_target[inside]
+    colors, ids = colors[inside], ids[inside]
 
     # Highest point per cell, then the points that reach it (ties: any one wins) give colour and id.
     height = np.full(rows * cols, -np.inf, dtype=np.float32)
     np.maximum.at(height, cell, z)
     top = z == height[cell]
     color = np.zeros((rows * cols, 3), dtype=np.uint8)
-    target = np.zeros(rows * cols, dtype=bool)
+    instance = np.zeros(rows * cols, dtype=np.int32)
     color[cell[top]] = colors[top]
-    target[cell[top]] = is_target[top]
+    instance[cell[top]] = ids[top]
     height[np.isinf(height)] = np.nan
+    instance = instance.reshape(rows, cols)
     return Heightmap(height=height.reshape(rows, cols), color=color.reshape(rows, cols, 3),
-                     target=target.reshape(rows, cols), observed=~np.isnan(height).reshape(rows, cols),
-                     bounds=bounds, resolution=resolution)
+                     target=(instance == frame.target_id) & (instance > 0),
+                     observed=~np.isnan(height).reshape(rows, cols), bounds=bounds, resolution=resolution,
+                     instance=instance)
 
 
 def merge(a: Heightmap, b: Heightmap) -> Heightmap:
@@ -88,4 +92,5 @@ def merge(a: Heightmap, b: Heightmap) -> Heightmap:
     return Heightmap(height=np.where(take_b, b.height, a.height),
                      color=np.where(take_b[..., None], b.color, a.color),
                      target=np.where(take_b, b.target, a.target),
-                     observed=a.observed | b.observed, bounds=a.bounds, resolution=a.resolution)
+                     observed=a.observed | b.observed, bounds=a.bounds, resolution=a.resolution,
+                     instance=None if a.instance is None or b.instance is None else np.where(take_b, b.instance, a.instance))

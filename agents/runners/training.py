@@ -45,14 +45,15 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
+from agents import registry
 from agents.common.checkpoint import CONFIG, OPTIMIZER, Normalization, PPOConfig, build_model, load_checkpoint, save_checkpoint
 from agents.common.networks import network_config
 from agents.common.processes import SINGLE_THREADED, environment
 
 TRAIN_SUITE_SEED = 1_000_000
 """Suite seed of the training scenes; evaluation suites use small seeds (0, 1, ...), never this one."""
-TRAINABLE = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")
-"""Agents `train` knows how to train."""
+TRAINABLE = registry.TRAINABLE
+"""Agents `train` knows how to train (PPO here; the pixel-wise baselines in `agents.runners.offpolicy`)."""
 DEFAULT_OBJECTS = (5, 10, 15, 20)
 """The paper's object counts, mixed per episode."""
 VERSIONED = ("torch", "stable-baselines3", "gymnasium", "numpy", "pybullet", "open3d", "safetensors")
@@ -117,8 +118,19 @@ def train(agent_name: str, steps: int, seed: int, out_dir: Path, num_objects: Se
           suite_seed: int = TRAIN_SUITE_SEED, n_envs: int | None = None, checkpoint_every: int = 1024,
           env_options: dict[str, Any] | None = None, ppo: PPOConfig = PPOConfig(), progress: bool = False,
           command: str | None = None) -> TrainResult:
-    """Train `agent_name` for `steps` environment steps in total into `out_dir` (resuming what is there)."""
+    """Train `agent_name` for `steps` environment steps in total into `out_dir` (resuming what is there).
+
+    The registry names the trainer: PPO here, or the off-policy loop of `agents.runners.offpolicy`
+    (one env; `n_envs` and `ppo` do not apply to it).
+    """
     out_dir = Path(out_dir)
+    if registry.check_name(agent_name) in TRAINABLE and registry.trainer(agent_name) == "offpolicy":
+        from agents.runners.offpolicy import train_offpolicy
+
+        if n_envs not in (None, 1):
+            raise TrainingError(f"{agent_name} trains on one env (off-policy, one transition a step), got {n_envs}")
+        return train_offpolicy(agent_name, steps, seed, out_dir, num_objects, suite_seed, checkpoint_every,
+                               env_options, progress=progress, command=command)
     _check_request(agent_name, steps, seed, num_objects, suite_seed, checkpoint_every, ppo)
     previous = _previous_config(out_dir)
     if n_envs is None:  # a resumed run keeps its own count, whatever this machine's default

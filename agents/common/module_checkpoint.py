@@ -1,0 +1,152 @@
+"""Checkpoints of plain torch networks (the pixel-wise baselines) without pickle.
+
+A folder holds `config.json` (format, agent, each network as `{"class", "kwargs"}` plus the agent's
+settings), `weights.safetensors` (every network's state_dict, keys prefixed `<network>.`) and
+`provenance.json`. A training checkpoint also holds `optimizer.safetensors` (each optimizer's state,
+prefixed the same way), `replay.safetensors` (the replay buffers) and `trainer.json` (step counters
+and random state), so a run resumes where it stopped. Networks are rebuilt from a closed list of
+classes (`build`), weights are loaded strictly, and every fault is a one-line `CheckpointError`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import safetensors.numpy
+import safetensors.torch
+import torch
+from torch import nn
+
+from agents.common.checkpoint import (
+    CONFIG,
+    FORMAT,
+    OPTIMIZER,
+    PROVENANCE,
+    WEIGHTS,
+    CheckpointError,
+    _load_optimizer,
+    _one_line,
+    _read_json,
+    _read_safetensors,
+    _save_optimizer,
+)
+
+MODULE_FORMAT_VERSION = 1
+POLICY = "torch-modules"
+"""config.json's "policy" entry for these checkpoints (PPO ones say "ActorCriticPolicy")."""
+REPLAY = "replay.safetensors"
+TRAINER = "trainer.json"
+REQUIRED = (CONFIG, WEIGHTS, PROVENANCE)
+
+
+@dataclass
+class ModuleCheckpoint:
+    """A loaded checkpoint: the rebuilt networks, config.json and provenance (and training state if asked)."""
+
+    directory: Path
+    config: dict[str, Any]
+    networks: dict[str, nn.Module]
+    provenance: dict[str, Any]
+
+
+def save_modules(directory: Path, agent_name: str, networks: Mapping[str, nn.Module],
+                 network_configs: Mapping[str, Mapping[str, Any]], settings: Mapping[str, Any],
+                 provenance: Mapping[str, Any], optimizers: Mapping[str, torch.optim.Optimizer] | None = None,
+                 replay: Mapping[str, Mapping[str, np.ndarray]] | None = None,
+                 trainer: Mapping[str, Any] | None = None) -> Path:
+    """Write a checkpoint folder atomically (a reader sees the old folder or the new one)."""
+    directory = Path(directory)
+    scratch = directory.with_name(f".{directory.name}.partial")
+    shutil.rmtree(scratch, ignore_errors=True)
+    scratch.mkdir(parents=True)
+    config = {"format": FORMAT, "format_version": MODULE_FORMAT_VERSION, "agent": agent_name, "policy": POLICY,
+              "networks": {name: dict(network_configs[name]) for name in networks}, "settings": dict(settings)}
+    (scratch / CONFIG).write_text(json.dumps(config, indent=2) + "\n")
+    tensors = {f"{name}.{key}": value.detach().contiguous() for name, net in networks.items()
+               for key, value in net.state_dict().items()}
+    (scratch / WEIGHTS).write_bytes(safetensors.torch.save(tensors, metadata={"format": FORMAT}))
+    (scratch / PROVENANCE).write_text(json.dumps(dict(provenance), indent=2) + "\n")
+    for name, optimizer in (optimizers or {}).items():
+        _save_optimizer(optimizer, scratch / f"{name}.{OPTIMIZER}")
+    if replay:
+        flat = {f"{name}.{key}": np.ascontiguousarray(value) for name, columns in replay.items()
+                for key, value in columns.items()}
+        (scratch / REPLAY).write_bytes(safetensors.numpy.save(flat))
+    if trainer is not None:
+        (scratch / TRAINER).write_text(json.dumps(dict(trainer), indent=2) + "\n")
+    old = directory.with_name(f".{directory.name}.old")
+    if directory.exists():
+        os.replace(directory, old)
+    os.replace(scratch, directory)
+    shutil.rmtree(old, ignore_errors=True)
+    return directory
+
+
+def read_module_config(directory: Path, agent_name: str | None = None) -> dict[str, Any]:
+    """config.json of a module checkpoint, checked for files, format, version and (if given) the agent."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise CheckpointError(f"{directory}: no such checkpoint folder")
+    for name in REQUIRED:
+        if not (directory / name).is_file():
+            raise CheckpointError(f"{directory / name}: missing (a checkpoint folder holds {', '.join(REQUIRED)})")
+    path = directory / CONFIG
+    config = _read_json(path)
+    if (config.get("format") != FORMAT or config.get("format_version") != MODULE_FORMAT_VERSION
+            or config.get("policy") != POLICY):
+        raise CheckpointError(f"{path}: not an {FORMAT} version {MODULE_FORMAT_VERSION} {POLICY} config")
+    if agent_name is not None and config.get("agent") != agent_name:
+        raise CheckpointError(f"{path}: checkpoint is for agent {config.get('agent')!r}, not {agent_name!r}")
+    return config
+
+
+def load_modules(directory: Path, agent_name: str | None,
+                 build: Callable[[dict[str, Any]], nn.Module]) -> ModuleCheckpoint:
+    """Rebuild every network from config.json with `build` and load its weights strictly."""
+    directory = Path(directory)
+    config = read_module_config(directory, agent_name)
+    try:
+        networks = {name: build(dict(spec)) for name, spec in config["networks"].items()}
+    except KeyError as error:
+        raise CheckpointError(f"{directory / CONFIG}: missing entry {error}") from None
+    except (TypeError, ValueError, AttributeError) as error:
+        raise CheckpointError(f"{directory / CONFIG}: cannot build the networks ({_one_line(error)})") from None
+    path = directory / WEIGHTS
+    tensors, _ = _read_safetensors(path, "pt")
+    for name, net in networks.items():
+        expected = net.state_dict()
+        mine = {key.removeprefix(f"{name}."): value for key, value in tensors.items() if key.startswith(f"{name}.")}
+        missing, unexpected = sorted(set(expected) - set(mine)), sorted(set(mine) - set(expected))
+        if missing or unexpected:
+            raise CheckpointError(f"{path}: tensors do not match config.json's {name} network "
+                                  f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+        for key, value in mine.items():
+            if value.shape != expected[key].shape or value.dtype != expected[key].dtype:
+                raise CheckpointError(f"{path}: {name}.{key} is {tuple(value.shape)} {value.dtype}, config.json's "
+                                      f"network needs {tuple(expected[key].shape)} {expected[key].dtype}")
+        net.load_state_dict(mine, strict=True)
+    return ModuleCheckpoint(directory, config, networks, _read_json(directory / PROVENANCE))
+
+
+def load_training_state(directory: Path, optimizers: Mapping[str, torch.optim.Optimizer]
+                        ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, Any]]:
+    """Load each optimizer's saved state; return the replay columns per network and trainer.json."""
+    directory = Path(directory)
+    for name, optimizer in optimizers.items():
+        _load_optimizer(optimizer, directory / f"{name}.{OPTIMIZER}")
+    replay: dict[str, dict[str, np.ndarray]] = {}
+    if (directory / REPLAY).is_file():
+        flat, _ = _read_safetensors(directory / REPLAY, "np")
+        for key, value in flat.items():
+            name, column = key.split(".", 1)
+            replay.setdefault(name, {})[column] = value
+    if not (directory / TRAINER).is_file():
+        raise CheckpointError(f"{directory / TRAINER}: missing (needed to resume training)")
+    return replay, _read_json(directory / TRAINER)

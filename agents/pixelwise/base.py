@@ -1,0 +1,236 @@
+"""`QMapAgent`: what the three pixel-wise baselines share; each subclass says only how it picks the branch.
+
+An agent holds its networks (`networks["qmap"]`, one Q-map per primitive branch; HPL adds
+`networks["high_level"]`), loaded from a checkpoint without pickle or freshly seeded. Per decision it
+computes every branch's Q-map at all rotations in one pass, masks cells an action cannot use, asks
+`choose_branch` (greedy for VPG, a learned high level for HPL, a hand-set heuristic for MPGNet) and
+acts at that branch's best (rotation, cell). The off-policy trainer (`agents.runners.offpolicy`) drives
+the same agent through `decide(..., explore=...)`, `learners()` and `samples()`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from agents.common.checkpoint import CONFIG, CheckpointError
+from agents.common.module_checkpoint import ModuleCheckpoint, load_modules
+from agents.common.qlearning import Learner, Rows
+from agents.common.replay import ReplayBuffer
+from agents.pixelwise.actions import PixelAction
+from agents.pixelwise.networks import build_network
+from agents.pixelwise.observation import CHANNELS, HEIGHT_SCALE, PixelObservation
+from agents.pixelwise.qmaps import q_at, q_maps
+from agents.pixelwise.rewards import OBJECT_HEIGHT, low_level_reward
+from agents.pixelwise.rotation import ROTATIONS
+from agents.pixelwise.wrapper import PixelEnv, from_dict
+
+SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
+BRANCH_LABELS = {"grasp": "grasp", "push": "push", "remove": "move"}
+"""Primitive -> the branch's name in decision traces (MPGNet calls removing an obstacle "move")."""
+_HEIGHT, _TARGET, _OBSERVED = CHANNELS.index("height"), CHANNELS.index("target"), CHANNELS.index("observed")
+
+
+@dataclass(frozen=True)
+class TrainingSettings:
+    """Off-policy settings every baseline trains with (VPG's where it gives them)."""
+
+    gamma: float = 0.5
+    """Discount of the low-level Q-maps (VPG)."""
+    learning_rate: float = 5e-4
+    """Adam step size. VPG's SGD 1e-4 fine-tunes ImageNet DenseNets; these nets start from scratch."""
+    replay_capacity: int = 2500
+    """Transitions kept (VPG keeps all of its ~2,500)."""
+    replay_batch: int = 2
+    """Replayed transitions per step besides the new one (VPG replays one)."""
+
+
+@dataclass(frozen=True)
+class Exploration:
+    """Training-time exploration: with probability `epsilon` a random branch, and independently a random cell."""
+
+    epsilon: float
+    rng: np.random.Generator
+    step: int
+    """Training steps done (staged training reads it)."""
+
+
+def compact(image: np.ndarray) -> np.ndarray:
+    """Network input as uint8 for the replay (colour in 1/255, height in mm, masks 0/1)."""
+    out = np.empty(image.shape, dtype=np.uint8)
+    out[:_HEIGHT] = np.round(image[:_HEIGHT] * 255)
+    out[_HEIGHT] = np.clip(np.round(image[_HEIGHT] * HEIGHT_SCALE * 1000), 0, 255)
+    out[_HEIGHT + 1:] = image[_HEIGHT + 1:] > 0.5
+    return out
+
+
+def expand(stored: np.ndarray) -> np.ndarray:
+    """`compact`'s inverse, for a batch (n, C, H, W) or one map."""
+    image = stored.astype(np.float32)
+    image[..., :_HEIGHT, :, :] /= 255.0
+    image[..., _HEIGHT, :, :] /= HEIGHT_SCALE * 1000
+    return image
+
+
+def branch_masks(image: np.ndarray, primitives: tuple[str, ...]) -> np.ndarray:
+    """(K, H, W) cells each branch may act on: grasps on objects, pushes on seen cells, removals on non-target objects.
+
+    Works on a batch (n, C, H, W) too. A branch with no such cell keeps every seen cell (never empty).
+    """
+    objects = image[..., _HEIGHT, :, :] * HEIGHT_SCALE >= OBJECT_HEIGHT
+    observed = image[..., _OBSERVED, :, :] > 0.5
+    target = image[..., _TARGET, :, :] > 0.5
+    rule = {"grasp": objects, "push": observed, "remove": objects & ~target}
+    masks = np.stack([rule[p] for p in primitives], axis=-3)
+    fallback = observed | ~observed.any(axis=(-2, -1), keepdims=True)  # seen cells; every cell if none was seen
+    empty = ~masks.any(axis=(-2, -1), keepdims=True)
+    return np.where(empty, fallback[..., None, :, :], masks)
+
+
+class QMapAgent:
+    """A pixel-wise Q-map agent (module docstring); subclasses set the class attributes and `choose_branch`."""
+
+    name: ClassVar[str]
+    primitives: ClassVar[tuple[str, ...]]
+    """The env primitives of the Q-map branches, in the network's output order."""
+    network: ClassVar[dict[str, Any]]
+    """The Q-map network as `{"class", "kwargs"}` (without `branches`, which is len(primitives))."""
+    hindsight: ClassVar[bool] = False
+    """Replay a grasp that lifted another object as if that object had been the target (Grasping the Invisible)."""
+    settings: ClassVar[TrainingSettings] = TrainingSettings()
+
+    def __init__(self, checkpoint: Path | None = None, seed: int = 0, untrained: bool = False) -> None:
+        self.seed = seed
+        self.checkpoint: ModuleCheckpoint | None = None
+        if untrained:
+            if checkpoint is not None:
+                raise ValueError("untrained=True builds fresh networks; do not pass a checkpoint too")
+            torch.manual_seed(seed)
+            self.networks = {name: build_network(config) for name, config in self.network_configs().items()}
+        else:
+            self.checkpoint = load_modules(Path(checkpoint) if checkpoint is not None else self.shipped_checkpoint(),
+                                           self.name, build_network)
+            if set(self.checkpoint.networks) != set(self.network_configs()):
+                raise CheckpointError(f"{self.checkpoint.directory / CONFIG}: networks {sorted(self.checkpoint.networks)}, "
+                                      f"{self.name} needs {sorted(self.network_configs())}")
+            self.networks = self.checkpoint.networks
+        for net in self.networks.values():
+            net.eval()
+        self.env: PixelEnv | None = None
+        self.last: dict[str, Any] = {}
+        self.last_maps: np.ndarray | None = None
+
+    # Construction.
+    @classmethod
+    def network_configs(cls) -> dict[str, dict[str, Any]]:
+        """Every network of the agent as plain data (what config.json stores)."""
+        qmap = {"class": cls.network["class"], "kwargs": {**cls.network.get("kwargs", {}), "branches": len(cls.primitives)}}
+        return {"qmap": qmap}
+
+    @classmethod
+    def shipped_checkpoint(cls) -> Path:
+        directory = SHIPPED_CHECKPOINTS / cls.name
+        if not (directory / CONFIG).is_file():
+            raise CheckpointError(f"no checkpoint shipped for {cls.name!r} (looked in {directory}); train one with "
+                                  f"`xpgrl train --agent {cls.name}` and pass --checkpoint runs/{cls.name}-seed0/final")
+        return directory
+
+    def wrap(self, env: gym.Env) -> gym.Env:
+        self.env = PixelEnv(env, self.primitives, self.explain)
+        return self.env
+
+    # Deciding.
+    def choose_branch(self, observation: PixelObservation, best: np.ndarray, maps: np.ndarray,
+                      step: int | None) -> tuple[int, str, np.ndarray | None]:
+        """(branch index, why, cells to restrict that branch to or None) from each branch's best masked Q `best`.
+
+        `step` is the training step while training (staged training reads it), None when evaluating.
+        """
+        raise NotImplementedError
+
+    def explain(self) -> dict[str, Any]:
+        """The last decision: branch, max Q of each branch, why (what `PixelEnv` writes into info["decision"])."""
+        return dict(self.last)
+
+    def q_maps(self, observation: PixelObservation) -> np.ndarray:
+        """(K, R, H, W) Q-maps with cells a branch cannot act on at -inf."""
+        maps = q_maps(self.networks["qmap"], observation.image[None])[0]
+        masks = branch_masks(observation.image, self.primitives)
+        return np.where(masks[:, None], maps, -np.inf)
+
+    def decide(self, observation: PixelObservation, explore: Exploration | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """[branch, rotation, row, col] and its explanation; `explore` adds training-time randomness."""
+        maps = self.q_maps(observation)
+        best = maps.reshape(len(self.primitives), -1).max(axis=1)
+        branch, why, restrict = self.choose_branch(observation, best, maps, None if explore is None else explore.step)
+        if explore is not None and explore.rng.random() < explore.epsilon:
+            branch, why, restrict = int(explore.rng.integers(len(self.primitives))), "exploring: random branch", None
+        chosen = maps[branch]
+        if restrict is not None and (restricted := np.where(restrict[None], chosen, -np.inf)).max() > -np.inf:
+            chosen = restricted
+        if explore is not None and explore.rng.random() < explore.epsilon:
+            cells = np.argwhere(np.isfinite(chosen[0]))
+            row, col = cells[explore.rng.integers(len(cells))]
+            rotation = int(explore.rng.integers(ROTATIONS))
+        else:
+            rotation, row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
+        self.last_maps = maps
+        labels = {f"q_{BRANCH_LABELS[p]}": float(best[k]) for k, p in enumerate(self.primitives)}
+        self.last = {"branch": BRANCH_LABELS[self.primitives[branch]], **labels, "why": why}
+        return np.array([branch, rotation, row, col], dtype=np.int64), self.explain()
+
+    def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = observation if isinstance(observation, PixelObservation) else from_dict(observation)
+        action, _ = self.decide(obs)
+        return action, state
+
+    # Training (used by agents.runners.offpolicy).
+    def learners(self) -> dict[str, Learner]:
+        """A Learner per network: Adam, a replay buffer, and how to read the executed and next Q."""
+        net = self.networks["qmap"]
+        return {"qmap": Learner(net, torch.optim.Adam(net.parameters(), lr=self.settings.learning_rate),
+                                ReplayBuffer(self.settings.replay_capacity), self.settings.gamma,
+                                self._executed_q, self._next_max_q, self.settings.replay_batch)}
+
+    def _executed_q(self, net: nn.Module, rows: Rows) -> torch.Tensor:
+        return q_at(net, expand(rows["image"]), rows["branch"], rows["rotation"], rows["row"], rows["col"])
+
+    def _next_max_q(self, net: nn.Module, rows: Rows) -> torch.Tensor:
+        images = expand(rows["next_image"])
+        maps = q_maps(net, images)
+        masks = branch_masks(images, self.primitives)
+        best = np.where(masks[:, :, None], maps, -np.inf).reshape(len(images), -1).max(axis=1)
+        return torch.as_tensor(best, dtype=torch.float32)
+
+    def samples(self, before: PixelObservation, action: np.ndarray, after: PixelObservation, env_reward: float,
+                info: dict[str, Any], terminated: bool) -> dict[str, list[dict[str, Any]]]:
+        """Replay rows of one transition: the low-level reward of the branch that acted (and a hindsight row).
+
+        `env_reward` is the env's own reward (+1000 extracted, -1 a motion, -100 infeasible).
+        """
+        branch, rotation, row, col = (int(v) for v in action)
+        pixel = PixelAction(self.primitives[branch], rotation, row, col)
+        motion = info["motion"]
+        reward = low_level_reward(pixel, before, after, motion, int(info["target_id"]))
+        base = {"branch": branch, "rotation": rotation, "row": row, "col": col}
+        rows = [base | {"image": compact(before.image), "next_image": compact(after.image), "reward": np.float32(reward),
+                        "done": np.float32(terminated)}]
+        lifted = motion.get("lifted")
+        if self.hindsight and pixel.primitive == "grasp" and lifted is not None and lifted != info["target_id"]:
+            # As if the object lifted had been the target: extracted, the episode over.
+            rows.append(base | {"image": compact(before.with_target(lifted).image),
+                                "next_image": compact(after.with_target(lifted).image), "reward": np.float32(1.0),
+                                "done": np.float32(1.0)})
+        return {"qmap": rows}
+
+    def trainer_settings(self) -> dict[str, Any]:
+        """Settings recorded in checkpoints (plain data)."""
+        return {"primitives": list(self.primitives), "hindsight": self.hindsight,
+                "training": {k: getattr(self.settings, k) for k in self.settings.__dataclass_fields__}}

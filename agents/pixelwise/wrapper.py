@@ -1,0 +1,84 @@
+"""`PixelEnv`: the shared env seen as heightmaps, acted on with (primitive, rotation, row, col).
+
+Views: the baselines see the eye-in-hand frame from the episode's first viewpoint, the same frame
+every other agent decides its first motion on; the hand returns there after every motion, so each
+later heightmap is the same camera's view of the changed scene. They have no camera primitive (their
+papers have none), and get no extra views: see the README's "Baselines" section for why.
+
+Each step's explanation (`info["decision"]`) is the agent's (`explain()`: max Q per branch, why the
+branch was chosen) plus what the action was decoded into (the object on the cell, or why it had none).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agents.pixelwise.actions import PixelAction, decode
+from agents.pixelwise.observation import CHANNELS, GRID, PixelObservation, observe
+from agents.pixelwise.rotation import ROTATIONS
+from envs.primitives import InfeasibleCommand
+from envs.scenes import MAX_OBJECTS
+
+
+def observation_space() -> spaces.Dict:
+    return spaces.Dict({
+        "image": spaces.Box(0.0, np.inf, (len(CHANNELS), GRID, GRID), np.float32),
+        "height": spaces.Box(0.0, np.inf, (GRID, GRID), np.float32),
+        "instance": spaces.Box(0, MAX_OBJECTS, (GRID, GRID), np.int32),
+        "target": spaces.MultiBinary((GRID, GRID)),
+        "observed": spaces.MultiBinary((GRID, GRID)),
+    })
+
+
+def as_dict(observation: PixelObservation) -> dict[str, np.ndarray]:
+    return {"image": observation.image, "height": observation.height, "instance": observation.instance,
+            "target": observation.target.astype(np.int8), "observed": observation.observed.astype(np.int8)}
+
+
+def from_dict(data: dict[str, np.ndarray]) -> PixelObservation:
+    return PixelObservation(np.asarray(data["image"], np.float32), np.asarray(data["height"], np.float32),
+                            np.asarray(data["instance"], np.int32), np.asarray(data["target"]).astype(bool),
+                            np.asarray(data["observed"]).astype(bool))
+
+
+class PixelEnv(gym.Wrapper):
+    """Observations: the heightmap (`observation_space()`); actions: [branch, rotation, row, col]."""
+
+    def __init__(self, env: gym.Env, primitives: Sequence[str],
+                 explain: Callable[[], dict[str, Any]] | None = None) -> None:
+        super().__init__(env)
+        self.primitives = tuple(primitives)
+        self.explain = explain
+        self.observation_space = observation_space()
+        self.action_space = spaces.MultiDiscrete([len(self.primitives), ROTATIONS, GRID, GRID])
+        self.last: PixelObservation | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        _, info = self.env.reset(seed=seed, options=options)
+        self.last = observe(self.env.unwrapped.frame())
+        return as_dict(self.last), info
+
+    def to_action(self, action: Any) -> PixelAction:
+        branch, rotation, row, col = (int(v) for v in np.asarray(action).reshape(4))
+        if not 0 <= branch < len(self.primitives):
+            raise ValueError(f"branch must be in [0, {len(self.primitives)}), got {branch}")
+        return PixelAction(self.primitives[branch], rotation, row, col)
+
+    def step(self, action: Any):
+        assert self.last is not None, "call reset() first"
+        pixel = self.to_action(action)
+        command = decode(pixel, self.last)
+        decision = dict(self.explain() if self.explain is not None else {})
+        object_id = int(self.last.instance[pixel.row, pixel.col])
+        decision.update({"branch": decision.get("branch", pixel.primitive), "pixel": f"{pixel.row} {pixel.col}",
+                         "angle": pixel.degrees, "acted_on": object_id or None,
+                         "infeasible": command.reason if isinstance(command, InfeasibleCommand) else ""})
+        _, reward, terminated, truncated, info = self.env.step(command)
+        self.last = observe(self.env.unwrapped.frame())
+        info["decision"] = decision
+        return as_dict(self.last), reward, terminated, truncated, info

@@ -1,0 +1,340 @@
+"""Off-policy training of the pixel-wise baselines (VPG, HPL, MPGNet), written once for all of them.
+
+One env, one transition per step: the agent decides with VPG's exploration (epsilon(t) =
+max(0.5 * 0.9998^t, 0.1)), the motion runs, the agent turns the transition into replay rows for each
+of its networks (`QMapAgent.samples`), and each network takes one Q-learning step on the new rows
+plus surprise-prioritised replayed ones (`agents.common.qlearning.Learner`).
+
+The run folder is the PPO path's (`agents.runners.training`): `config.json`, `command.txt`,
+`provenance.json`, `logs/from_XXXXXX/` (CSV and TensorBoard, SB3's logger), `checkpoints/step_XXXXXX/`
+(the newest also holds Adam's state, the replay buffers and the trainer's counters, so the same
+command resumes), `final/` (what gets shipped). Besides, `validation.csv` and `learning_curve.png`:
+the greedy policy on a fixed validation suite (seed 1 by default; never the test suite 0) every
+`validate_every` steps, step 0 included (the untrained networks).
+
+Checkpoints are taken at the end of an episode (the last one cuts its episode short at `steps`), so a
+resumed session starts a new episode; episode
+k's scene is drawn from (seed, k) and a session's exploration from (seed, steps done), so a resumed
+run is deterministic too.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from agents.common.checkpoint import CONFIG, OPTIMIZER
+from agents.common.module_checkpoint import REPLAY, TRAINER, load_training_state, save_modules
+from agents.common.replay import EpsilonSchedule, ReplayBuffer
+from agents.runners.training import (
+    DEFAULT_OBJECTS,
+    TRAIN_SUITE_SEED,
+    TrainingError,
+    TrainResult,
+    _previous_config,
+    git_commit,
+    latest_checkpoint,
+    library_versions,
+)
+
+VALIDATION_SUITE_SEED = 1
+"""Suite of the validation scenes: not the test suite (0), not the training suite."""
+VALIDATION_FILE = "validation.csv"
+CURVE_FILE = "learning_curve.png"
+
+
+@dataclass(frozen=True)
+class OffPolicyRunConfig:
+    """What determines an off-policy run's result apart from its length: a resumed run must match it."""
+
+    agent: str
+    seed: int
+    """Seeds the networks' initialisation, exploration and the training scenes."""
+    num_objects: tuple[int, ...]
+    suite_seed: int
+    env_options: dict[str, Any] = field(default_factory=dict)
+    epsilon: EpsilonSchedule = EpsilonSchedule()
+    trainer: str = "offpolicy"
+
+    def as_json(self) -> dict[str, Any]:
+        return json.loads(json.dumps(asdict(self)))
+
+
+@dataclass(frozen=True)
+class Validation:
+    """The fixed validation suite the learning curve is measured on."""
+
+    every: int = 500
+    """Training steps between validations (0: only at the start and the end)."""
+    objects: tuple[int, ...] = (5, 10, 15, 20)
+    scenes: int = 3
+    """Scenes 0..scenes-1 at each object count."""
+    suite_seed: int = VALIDATION_SUITE_SEED
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The env seed of training episode `episode` (its object count and scene are drawn from it)."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def train_offpolicy(agent_name: str, steps: int, seed: int, out_dir: Path, num_objects: Sequence[int] = DEFAULT_OBJECTS,
+                    suite_seed: int = TRAIN_SUITE_SEED, checkpoint_every: int = 250,
+                    env_options: dict[str, Any] | None = None, validation: Validation = Validation(),
+                    progress: bool = False, command: str | None = None) -> TrainResult:
+    """Train `agent_name` for `steps` motions in total into `out_dir` (resuming what is there)."""
+    from agents.registry import agent_class
+    from envs.scenes import MAX_OBJECTS
+
+    out_dir = Path(out_dir)
+    if steps < 1 or checkpoint_every < 1:
+        raise TrainingError(f"steps and the checkpoint interval must be >= 1, got {steps} and {checkpoint_every}")
+    if seed < 0 or suite_seed < 0:
+        raise TrainingError(f"seeds must be >= 0, got seed {seed}, suite seed {suite_seed}")
+    if not num_objects or any(not 1 <= n <= MAX_OBJECTS for n in num_objects):
+        raise TrainingError(f"object counts must be between 1 and {MAX_OBJECTS}, got {list(num_objects)}")
+    if validation.scenes < 0 or validation.every < 0:
+        raise TrainingError(f"validation scenes and interval must be >= 0, got {validation.scenes}, {validation.every}")
+    config = OffPolicyRunConfig(agent_name, seed, tuple(int(n) for n in num_objects), suite_seed, dict(env_options or {}))
+    previous = _previous_config(out_dir)
+    if previous is not None:
+        previous.pop("validation", None)
+        if previous != config.as_json():
+            changed = sorted(k for k in config.as_json() if previous.get(k) != config.as_json()[k])
+            raise TrainingError(f"{out_dir / CONFIG} holds a different run ({', '.join(changed)} differ); "
+                                f"use another --out or the same settings to resume")
+    command = command or f"agents.runners.offpolicy.train_offpolicy({agent_name!r}, steps={steps}, seed={seed})"
+    created = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    session = {"steps": steps, "checkpoint_every": checkpoint_every, "validation": asdict(validation)}
+    (out_dir / CONFIG).write_text(json.dumps({**config.as_json(), **session}, indent=2) + "\n")
+    with (out_dir / "command.txt").open("a") as handle:
+        handle.write(command + "\n")
+    try:
+        return _Session(config, agent_class(agent_name), out_dir, command, validation).run(steps, checkpoint_every, progress)
+    except BaseException:
+        if previous is None and latest_checkpoint(out_dir) is None:  # a new run, nothing worth resuming: no trace
+            if created:
+                shutil.rmtree(out_dir, ignore_errors=True)
+            else:
+                for item in out_dir.iterdir():
+                    shutil.rmtree(item) if item.is_dir() else item.unlink()
+        raise
+
+
+class _Session:
+    """One call's worth of training: the agent, its learners, the env, counters, logs."""
+
+    def __init__(self, config: OffPolicyRunConfig, agent_cls: type, out_dir: Path, command: str,
+                 validation: Validation) -> None:
+        self.config, self.agent_cls, self.out_dir, self.command, self.validation = config, agent_cls, out_dir, command, validation
+        self.start = time.perf_counter()
+        latest = latest_checkpoint(out_dir)
+        self.resumed_from = 0 if latest is None else latest[0]
+        if latest is None:
+            self.agent = agent_cls(seed=config.seed, untrained=True)
+            self.learners = self.agent.learners()
+            self.counters = {"step": 0, "episode": 0, "previous_wall_time_s": 0.0}
+        else:
+            self.agent = agent_cls(checkpoint=latest[1], seed=config.seed)
+            self.learners = self.agent.learners()
+            replay, self.counters = load_training_state(latest[1], {n: lr.optimizer for n, lr in self.learners.items()})
+            for name, learner in self.learners.items():
+                if name in replay:
+                    learner.buffer = ReplayBuffer.from_tensors(replay[name], learner.buffer.power)
+        for net in self.agent.networks.values():
+            net.train()
+        self.rng = np.random.default_rng([config.seed, self.resumed_from])
+        self.successes: deque[bool] = deque(maxlen=100)
+
+    # The loop.
+    def run(self, steps: int, checkpoint_every: int, progress: bool) -> TrainResult:
+        from stable_baselines3.common.logger import configure
+
+        from envs.mechanical_search_env import MechanicalSearchEnv
+
+        step = int(self.counters["step"])
+        if step >= steps:
+            final = self.save(final=True)
+            return TrainResult(self.out_dir, final, step, step, time.perf_counter() - self.start)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # the env and the small nets share a busy 2-core machine; repeatable too
+        env = self.agent.wrap(MechanicalSearchEnv(num_objects=self.config.num_objects, suite_seed=self.config.suite_seed,
+                                                  **_env_options(self.config.env_options)))
+        self.logger = configure(str(self.out_dir / "logs" / f"from_{step:06d}"), ["csv", "tensorboard"])
+        bar = _ProgressBar(steps, step) if progress else None
+        try:
+            if step == 0 and self.validation.scenes:
+                self.validate(0)
+            last_saved, last_validated = step, step
+            while step < steps:
+                step = self.episode(env, step, steps, bar)
+                if step - last_validated >= self.validation.every > 0 and step < steps and self.validation.scenes:
+                    self.validate(step)
+                    last_validated = step
+                if step - last_saved >= checkpoint_every and step < steps:
+                    self.save()
+                    last_saved = step
+            if self.validation.scenes:
+                self.validate(step)
+            self.save()
+            final = self.save(final=True)
+        finally:
+            torch.set_num_threads(threads)
+            if bar is not None:
+                bar.close()
+            env.close()
+        return TrainResult(self.out_dir, final, step, self.resumed_from, time.perf_counter() - self.start)
+
+    def episode(self, env: Any, step: int, steps: int, bar: _ProgressBar | None) -> int:
+        """Play and learn from one training episode, cut short at `steps` in total; returns the step count."""
+        from agents.pixelwise.base import Exploration
+
+        episode = int(self.counters["episode"])
+        env.reset(seed=episode_seed(self.config.seed, episode))
+        done, motions, totals = False, 0, {}
+        while not done:
+            before = env.last
+            epsilon = self.config.epsilon(step)
+            action, _ = self.agent.decide(before, Exploration(epsilon, self.rng, step))
+            _, reward, terminated, truncated, info = env.step(action)
+            rows = self.agent.samples(before, action, env.last, float(reward), info, bool(terminated))
+            for name, learner_rows in rows.items():
+                learner = self.learners[name]
+                new = [learner.buffer.add(**row) for row in learner_rows]
+                for key, value in learner.learn(new, self.rng).items():
+                    totals.setdefault(f"train/{name}_{key}", []).append(value)
+                totals.setdefault(f"train/{name}_reward", []).append(float(learner_rows[0]["reward"]))
+            step += 1
+            motions += 1
+            done = terminated or truncated or step >= steps
+            if bar is not None:
+                bar.update(step, self.successes)
+        if terminated or truncated:  # a cut-short episode has no outcome
+            self.successes.append(bool(info["success"]))
+        self.counters.update(step=step, episode=episode + 1)
+        for key, values in totals.items():
+            self.logger.record(key, float(np.mean(values)))
+        if self.successes:
+            self.logger.record("rollout/success_rate", float(np.mean(self.successes)))
+        self.logger.record("rollout/ep_motions", motions)
+        self.logger.record("rollout/epsilon", self.config.epsilon(step))
+        self.logger.record("time/episodes", episode + 1)
+        self.logger.record("time/total_timesteps", step)
+        self.logger.dump(step=step)
+        return step
+
+    # Validation.
+    def validate(self, step: int) -> None:
+        """The greedy policy on the validation suite; rows appended to validation.csv, the curve redrawn."""
+        from agents.runners.evaluation import run_episode
+        from envs.mechanical_search_env import MechanicalSearchEnv
+
+        for net in self.agent.networks.values():
+            net.eval()
+        rows = []
+        for objects in self.validation.objects:
+            env = MechanicalSearchEnv(num_objects=objects, suite_seed=self.validation.suite_seed,
+                                      **_env_options(self.config.env_options))
+            try:
+                for scene in range(self.validation.scenes):
+                    episode, _ = run_episode(self.agent, self.agent.wrap(env), objects, scene, self.validation.suite_seed)
+                    rows.append({"step": step, "objects": objects, "scene": scene, "success": episode["success"],
+                                 "motions": episode["motions"], "reason": episode["reason"]})
+            finally:
+                env.close()
+        for net in self.agent.networks.values():
+            net.train()
+        path = self.out_dir / VALIDATION_FILE
+        pd.DataFrame(rows).to_csv(path, mode="a", header=not path.exists(), index=False)
+        curve = learning_curve(pd.read_csv(path))
+        self.logger.record("validation/success_rate", float(curve.loc[step, "success_rate"]) / 100)
+        self.logger.record("validation/mean_motions", float(curve.loc[step, "mean_motions"]))
+        plot_learning_curve(curve, self.out_dir / CURVE_FILE, f"{self.config.agent}, seed {self.config.seed}: "
+                            f"validation suite {self.validation.suite_seed}")
+
+    # Checkpoints.
+    def save(self, final: bool = False) -> Path:
+        """A periodic checkpoint with everything needed to resume, or final/ with the networks only."""
+        step = int(self.counters["step"])
+        wall = float(self.counters.get("previous_wall_time_s", 0.0)) + time.perf_counter() - self.start
+        record = {"command": self.command, "agent": self.config.agent, "seed": self.config.seed, "steps": step,
+                  "resumed_from": self.resumed_from, "trainer": "offpolicy", "commit": git_commit(),
+                  "versions": library_versions(), "wall_time_s": round(wall, 3),
+                  "date": pd.Timestamp.now(tz="UTC").isoformat(timespec="seconds")}
+        (self.out_dir / "provenance.json").write_text(json.dumps(record, indent=2) + "\n")
+        settings = self.agent.trainer_settings() | {"steps": step}
+        if final:
+            return save_modules(self.out_dir / "final", self.config.agent, self.agent.networks,
+                                self.agent.network_configs(), settings, record)
+        folder = self.out_dir / "checkpoints" / f"step_{step:06d}"
+        saved = save_modules(folder, self.config.agent, self.agent.networks, self.agent.network_configs(), settings,
+                             record, optimizers={n: lr.optimizer for n, lr in self.learners.items()},
+                             replay={n: lr.buffer.tensors() for n, lr in self.learners.items()},
+                             trainer={"step": step, "episode": int(self.counters["episode"]), "previous_wall_time_s": wall})
+        for other in (self.out_dir / "checkpoints").glob("step_*"):  # only the newest keeps what resuming needs
+            if other != saved:
+                for name in [REPLAY, TRAINER, *(f"{n}.{OPTIMIZER}" for n in self.learners)]:
+                    (other / name).unlink(missing_ok=True)
+        return saved
+
+
+def _env_options(options: dict[str, Any]) -> dict[str, Any]:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}
+
+
+def learning_curve(validation: pd.DataFrame) -> pd.DataFrame:
+    """Per validation step: episodes, success rate (%) and mean motions."""
+    grouped = validation.groupby("step")
+    return pd.DataFrame({"episodes": grouped.size(), "success_rate": 100 * grouped.success.mean(),
+                         "mean_motions": grouped.motions.mean()})
+
+
+def plot_learning_curve(curve: pd.DataFrame, path: Path, title: str) -> None:
+    """Success rate and mean motions against training steps, one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, left = plt.subplots(figsize=(6, 3.5))
+    left.plot(curve.index, curve.success_rate, "o-", color="tab:green", label="success %")
+    left.set_xlabel("training steps (motions)")
+    left.set_ylabel("success %", color="tab:green")
+    left.set_ylim(0, 100)
+    right = left.twinx()
+    right.plot(curve.index, curve.mean_motions, "s--", color="tab:blue", label="mean motions")
+    right.set_ylabel("mean motions", color="tab:blue")
+    right.set_ylim(0, 10.5)
+    left.set_title(f"{title} ({int(curve.episodes.iloc[-1])} episodes each)", fontsize=9)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+class _ProgressBar:
+    """rich's bar on stderr, as the PPO path shows it."""
+
+    def __init__(self, total: int, done: int) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.bar = Progress(TextColumn("[bold]train"), BarColumn(), MofNCompleteColumn(), TextColumn("steps"),
+                            TimeRemainingColumn(), TextColumn("{task.description}"))
+        self.task = self.bar.add_task("", total=total, completed=done)
+        self.bar.start()
+
+    def update(self, step: int, successes: deque[bool]) -> None:
+        rate = f"success {100 * np.mean(successes):.0f}% of last {len(successes)}" if successes else ""
+        self.bar.update(self.task, completed=step, description=rate)
+
+    def close(self) -> None:
+        self.bar.stop()
