@@ -27,16 +27,20 @@ had nothing to act on, so the five add up to `motions`. `checkpoint` is a short 
 defaults, as space-separated `name=value` ("" = all defaults, e.g. `tau1=0.3` for fixed-threshold);
 `reason` is the env's end reason (success, motion_limit, ...)."""
 
-ADDED_COLUMNS: dict[str, str] = {"options": ""}
+ADDED_COLUMNS: dict[str, str] = {"options": "", "pixel": "", "angle": "", "q_grasp": "", "q_push": "", "q_move": "",
+                                  "why": ""}
 """Columns added after files were first written, with the value an older file without them means.
 Such files load with the value filled in, and are rewritten with the column before anything is appended."""
 
 STEP_COLUMNS: tuple[str, ...] = (
     *KEY_COLUMNS, "step", "action", "q_target", "q_occlude", "tau1", "tau2", "branch", "acted_on",
     "action_succeeded", "reward", "reason", "lifted", "removed", "displaced",
+    "pixel", "angle", "q_grasp", "q_push", "q_move", "why",
 )
 """`step` counts from 1; `action` is the primitive executed, `reason` the motion's outcome;
-`removed` and `displaced` are space-separated object ids."""
+`removed` and `displaced` are space-separated object ids. The pixel-wise baselines fill `pixel`
+("row col" of the heightmap cell acted on), `angle` (degrees), the best Q of each of their branches
+(`q_grasp`, `q_push`, `q_move`: MPGNet's move is the remove primitive) and `why` the branch was chosen."""
 
 # How each column is parsed back; "?" marks columns that may be empty.
 _KINDS: dict[str, str] = {
@@ -46,6 +50,7 @@ _KINDS: dict[str, str] = {
     "wall_time_s": "float", "checkpoint": "str", "options": "str", "step": "int", "action": "str", "q_target": "float?",
     "q_occlude": "float?", "tau1": "float?", "tau2": "float?", "branch": "str", "acted_on": "int?",
     "action_succeeded": "bool", "reward": "float", "lifted": "int?", "removed": "str", "displaced": "str",
+    "pixel": "str", "angle": "float?", "q_grasp": "float?", "q_push": "float?", "q_move": "float?", "why": "str",
 }
 _KIND_NAMES = {"int": "a whole number", "float": "a number", "bool": "True or False"}
 

@@ -15,6 +15,7 @@ from xpgrl_cli.eval_cmd import (
     Tau1Option,
     Tau2Option,
     Tau2UnseenOption,
+    UntrainedOption,
     agent_options,
     parse_image_size,
 )
@@ -33,11 +34,15 @@ def demo(
     tau2: Tau2Option = None,
     tau2_unseen: Tau2UnseenOption = None,
     image_size: ImageSizeOption = "640x480",
+    untrained: UntrainedOption = False,
     out: Annotated[Path, typer.Option(help="Folder for demo.gif, demo.json and steps/.")] = Path("runs/demo"),
 ) -> None:
-    """Play scene (objects, scene, suite seed) once and write OUT/demo.gif, OUT/demo.json, OUT/steps/step_XX.png."""
+    """Play scene (objects, scene, suite seed) once and write OUT/demo.gif, OUT/demo.json, OUT/steps/step_XX.png.
+
+    For the pixel-wise baselines each picture also shows the Q-map of every branch beside the camera view.
+    """
     size = parse_image_size(image_size)
-    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen)
+    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, untrained)
     writable_dir(out)
     from agents.runners.demo import record_demo
     from agents.runners.evaluation import EvaluationError

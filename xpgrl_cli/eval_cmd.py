@@ -26,9 +26,9 @@ def parse_image_size(text: str) -> tuple[int, int]:
 
 
 def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2: float | None,
-                  tau2_unseen: float | None = None) -> dict[str, Any]:
+                  tau2_unseen: float | None = None, untrained: bool = False) -> dict[str, Any]:
     """The agent's constructor options from the command line; a one-line error for a bad combination."""
-    from agents.registry import NEEDS_CHECKPOINT, UnknownAgentError, check_name, is_available, status, train_hint
+    from agents.registry import NEEDS_CHECKPOINT, UnknownAgentError, check_name, is_available, status, train_hint, trainer
 
     try:
         check_name(agent)
@@ -36,6 +36,12 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
         raise typer.BadParameter(str(error)) from None
     if not is_available(agent):
         raise typer.BadParameter(f"agent {agent!r} is registered but not implemented yet")
+    if untrained:
+        if trainer(agent) != "offpolicy":
+            raise typer.BadParameter(f"--untrained is for the pixel-wise baselines (vpg, hierarchical, mpgnet), not {agent!r}")
+        if checkpoint is not None:
+            raise typer.BadParameter("--untrained and --checkpoint exclude each other")
+        return {"untrained": True}
     if checkpoint is None and status(agent) == NEEDS_CHECKPOINT:
         raise typer.BadParameter(f"no checkpoint shipped for {agent!r}; {train_hint(agent)}")
     options: dict[str, Any] = {}
@@ -63,6 +69,8 @@ Tau2Option = Annotated[float | None, typer.Option(help="Occluder-removal thresho
 Tau2UnseenOption = Annotated[float | None, typer.Option(
     help="Occluder-removal threshold while the target is out of sight (fixed-threshold; default: --tau2).",
     min=0.0, max=1.0)]
+UntrainedOption = Annotated[bool, typer.Option(help="Baselines: freshly seeded networks instead of the trained "
+                                                    "ones (what learning adds is measured against it).")]
 ImageSizeOption = Annotated[str, typer.Option(help="Eye-in-hand camera WIDTHxHEIGHT (smaller is faster; "
                                                    "the paper's is 640x480).")]
 
@@ -81,6 +89,7 @@ def eval_command(
     tau2_unseen: Tau2UnseenOption = None,
     image_size: ImageSizeOption = "640x480",
     progress: Annotated[bool, typer.Option(help="Show a progress bar on stderr.")] = True,
+    untrained: UntrainedOption = False,
 ) -> None:
     """Play every (object count, scene) pair, appending to OUT/episodes.csv and OUT/steps.csv.
 
@@ -89,7 +98,7 @@ def eval_command(
     """
     counts = parse_counts(objects)
     size = parse_image_size(image_size)
-    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen)
+    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, untrained)
     writable_dir(out)
     from rich.console import Console
     from rich.table import Table

@@ -1,4 +1,4 @@
-"""`xpgrl train`: train XPG-RL or one of its ablations with the paper's PPO settings, resumably."""
+"""`xpgrl train`: train a learned agent resumably (PPO for XPG-RL and its ablations, off-policy Q-learning for the baselines)."""
 
 from __future__ import annotations
 
@@ -8,30 +8,43 @@ from typing import Annotated
 
 import typer
 
+from agents.registry import TRAINABLE  # torch-free: the registry holds strings
 from xpgrl_cli.bench_cmd import parse_counts
 from xpgrl_cli.options import writable_dir
 
-TRAINABLE = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")  # mirrors agents.runners.training.TRAINABLE without importing torch
+DEFAULT_STEPS = {"ppo": 10_000, "offpolicy": 2_500}
+"""Steps when --steps is omitted: the paper's 10,000 PPO steps; VPG's ~2,500 training motions."""
 
 
 def train(
     agent: Annotated[str, typer.Option(help=f"Agent to train: {', '.join(TRAINABLE)}.")],
-    steps: Annotated[int, typer.Option(help="Environment steps in total (the paper: 10000); at least one "
-                                            "64-step rollout.", min=64)] = 10_000,
+    steps: Annotated[int | None, typer.Option(help="Environment steps (motions) in total; default 10000 for PPO "
+                                                   "agents (at least one 64-step rollout), 2500 for the pixel-wise "
+                                                   "baselines.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the network, PPO and the training scenes.", min=0)] = 0,
     out: Annotated[Path | None, typer.Option(help="Run folder (default runs/<agent>-seed<seed>); re-run the "
                                                   "same command to resume it.")] = None,
     objects: Annotated[str, typer.Option(help="Comma-separated object counts, one drawn per episode.")] = "5,10,15,20",
     envs: Annotated[int | None, typer.Option(help="Parallel envs, a divisor of the 64-step rollout (default: "
                                                   "one per core, at most 2).", min=1)] = None,
-    checkpoint_every: Annotated[int, typer.Option(help="Steps between periodic checkpoints.", min=64)] = 1024,
+    checkpoint_every: Annotated[int | None, typer.Option(help="Steps between periodic checkpoints (default 1024 for "
+                                                              "PPO, 250 for the baselines).", min=1)] = None,
+    validate_every: Annotated[int, typer.Option(help="Baselines: steps between validations of the greedy policy "
+                                                     "(the learning curve; 0: start and end only).", min=0)] = 500,
+    validation_scenes: Annotated[int, typer.Option(help="Baselines: validation scenes per object count (suite seed 1; "
+                                                        "0: no validation).", min=0)] = 3,
+    validation_objects: Annotated[str, typer.Option(help="Baselines: comma-separated validation object counts.")
+                                  ] = "5,10,15,20",
 ) -> None:
     """Train into a run folder: logs, periodic checkpoints, and final/ (the checkpoint to ship or evaluate).
+
+    The baselines (vpg, hierarchical, mpgnet) also write validation.csv and learning_curve.png: the
+    greedy policy on validation scenes (suite seed 1) every --validate-every steps.
 
     An interrupted run keeps its checkpoints and continues from the latest when the same command is run
     again; a new run that fails before its first checkpoint leaves no folder behind.
     """
-    from agents.registry import UnknownAgentError, check_name
+    from agents.registry import UnknownAgentError, check_name, trainer
 
     try:
         check_name(agent)
@@ -39,20 +52,36 @@ def train(
         raise typer.BadParameter(str(error)) from None
     if agent not in TRAINABLE:
         raise typer.BadParameter(f"agent {agent!r} is not trained by this command; trainable agents: {', '.join(TRAINABLE)}")
+    kind = trainer(agent)
+    offpolicy = kind == "offpolicy"
+    steps = DEFAULT_STEPS[kind] if steps is None else steps
+    checkpoint_every = (250 if offpolicy else 1024) if checkpoint_every is None else checkpoint_every
+    if offpolicy and envs not in (None, 1):
+        raise typer.BadParameter(f"{agent} trains on one env (off-policy, one transition a step), got --envs {envs}")
     counts = parse_counts(objects)
+    validation_counts = parse_counts(validation_objects)
     out = out if out is not None else Path("runs") / f"{agent}-seed{seed}"
     writable_dir(out)
+    validation_args = ["--validate-every", str(validate_every), "--validation-scenes", str(validation_scenes),
+                       "--validation-objects", ",".join(map(str, validation_counts))] if offpolicy else []
     command = shlex.join(["xpgrl", "train", "--agent", agent, "--steps", str(steps), "--seed", str(seed), "--out", str(out),
                           "--objects", ",".join(map(str, counts)), "--checkpoint-every", str(checkpoint_every),
-                          *(["--envs", str(envs)] if envs is not None else [])])
+                          *(["--envs", str(envs)] if envs is not None else []), *validation_args])
 
     from agents.common.checkpoint import CheckpointError
     from agents.runners.training import TrainingError
     from agents.runners.training import train as run_training
 
     try:
-        result = run_training(agent, steps, seed, out, num_objects=counts, n_envs=envs,
-                              checkpoint_every=checkpoint_every, progress=True, command=command)
+        if offpolicy:
+            from agents.runners.offpolicy import Validation, train_offpolicy
+
+            result = train_offpolicy(agent, steps, seed, out, num_objects=counts, checkpoint_every=checkpoint_every,
+                                     validation=Validation(validate_every, validation_counts, validation_scenes),
+                                     progress=True, command=command)
+        else:
+            result = run_training(agent, steps, seed, out, num_objects=counts, n_envs=envs,
+                                  checkpoint_every=checkpoint_every, progress=True, command=command)
     except (TrainingError, CheckpointError) as error:
         raise typer.BadParameter(str(error)) from None
     except KeyboardInterrupt:

@@ -125,6 +125,7 @@ class QMapAgent:
         self.env: PixelEnv | None = None
         self.last: dict[str, Any] = {}
         self.last_maps: np.ndarray | None = None
+        self.last_action: np.ndarray | None = None
 
     # Construction.
     @classmethod
@@ -158,6 +159,14 @@ class QMapAgent:
         """The last decision: branch, max Q of each branch, why (what `PixelEnv` writes into info["decision"])."""
         return dict(self.last)
 
+    def qmap_picture(self, height: int) -> np.ndarray | None:
+        """The last decision's Q-maps, one per branch, the action drawn on its branch (for demos); None before any."""
+        if self.last_maps is None or self.last_action is None:
+            return None
+        from agents.pixelwise.pictures import qmap_panel
+
+        return qmap_panel(self.last_maps, [BRANCH_LABELS[p] for p in self.primitives], self.last_action, height)
+
     def q_maps(self, observation: PixelObservation) -> np.ndarray:
         """(K, R, H, W) Q-maps with cells a branch cannot act on at -inf."""
         maps = q_maps(self.networks["qmap"], observation.image[None])[0]
@@ -180,10 +189,10 @@ class QMapAgent:
             rotation = int(explore.rng.integers(ROTATIONS))
         else:
             rotation, row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
-        self.last_maps = maps
+        self.last_maps, self.last_action = maps, np.array([branch, rotation, row, col], dtype=np.int64)
         labels = {f"q_{BRANCH_LABELS[p]}": float(best[k]) for k, p in enumerate(self.primitives)}
         self.last = {"branch": BRANCH_LABELS[self.primitives[branch]], **labels, "why": why}
-        return np.array([branch, rotation, row, col], dtype=np.int64), self.explain()
+        return self.last_action.copy(), self.explain()
 
     def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:

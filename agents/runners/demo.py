@@ -2,7 +2,9 @@
 
 Each step's picture puts the eye-in-hand image the decision was made on (target outlined) beside the
 overview camera after the motion, over the step's explanation: the branch of Algorithm 1 that fired,
-Q_target against tau1, Q_occlude against tau2, the object acted on and the outcome. The first
+Q_target against tau1, Q_occlude against tau2, the object acted on and the outcome. For the
+pixel-wise baselines a third panel shows each branch's Q-map with the chosen cell and angle, and the
+text says why that branch was chosen. The first
 picture is the initial view, the last one the episode's result.
 """
 
@@ -59,6 +61,11 @@ def explain(step: Row, names: dict[int, str], why: str = "") -> list[str]:
                          + ("remove an occluder" if remove else "move to the next-best view"))
     elif q_target is not None:
         lines.append(f"Q_target {q_target:.2f}, Q_occlude {q_occlude:.2f} (no thresholds: the agent picks the skill)")
+    if step.get("why"):  # a pixel-wise baseline: why its branch, where and at which angle, each branch's best Q
+        lines.append(f"why: {step['why']}")
+        best = ", ".join(f"{label} {step[f'q_{label}']:.2f}" for label in ("grasp", "push", "move")
+                         if step.get(f"q_{label}") is not None)
+        lines.append(f"cell (row col) {step['pixel']}, angle {step['angle']:.1f} deg; max Q {best}")
     acted_on = step["acted_on"]
     if acted_on is not None:
         lines.append(f"acted on: object {acted_on} ({names.get(acted_on, '?')})" + (f", which {why}" if why else ""))
@@ -83,15 +90,17 @@ def _panel(image: np.ndarray, label: str, outlines: dict[tuple[int, int, int], n
 
 
 def compose(camera: Snapshot, overview: Snapshot, camera_label: str, overview_label: str, lines: list[str],
-            acted_on: int | None = None) -> np.ndarray:
-    """Two panels side by side over a strip of text lines (every frame the same size, as a GIF needs).
+            acted_on: int | None = None, extra: np.ndarray | None = None) -> np.ndarray:
+    """Two panels side by side (and `extra`, PANEL_SIZE tall, after them) over a strip of text lines.
 
-    The camera panel outlines the target, and the object acted on if it is another one.
+    The camera panel outlines the target, and the object acted on if it is another one. Every frame of
+    an episode must have the same size, as a GIF needs: pass an `extra` of the same width each time.
     """
     outlines = {TARGET_OUTLINE: camera.instance == camera.target_id}
     if acted_on is not None and acted_on != camera.target_id:
         outlines[ACTED_ON_OUTLINE] = camera.instance == acted_on
-    top = np.hstack([_panel(camera.camera, camera_label, outlines), _panel(overview.overview, overview_label)])
+    top = np.hstack([_panel(camera.camera, camera_label, outlines), _panel(overview.overview, overview_label),
+                     *([extra] if extra is not None else [])])
     strip = np.full((TEXT_LINES * LINE_HEIGHT + 8, top.shape[1], 3), 24, dtype=np.uint8)
     for i, line in enumerate(lines[:TEXT_LINES]):
         colour = (255, 255, 255) if i == 0 else (210, 210, 210)
@@ -112,12 +121,16 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
                               render_mode="rgb_array")
     snapshots: list[Snapshot] = []
     reasons: list[str] = []  # per motion, why the object acted on was an occluder
+    qmaps: list[np.ndarray] = []  # per motion, the Q-maps it was chosen on (pixel-wise baselines)
 
     def observe(info: dict[str, Any]) -> None:
         frame = env.frame()
         snapshots.append(Snapshot(frame.rgb.copy(), frame.instance.copy(), frame.target_id, env.render()))
         if "decision" in info:
             reasons.append(info["decision"].get("acted_on_reason", ""))
+            picture = agent.qmap_picture(PANEL_SIZE[1]) if hasattr(agent, "qmap_picture") else None
+            if picture is not None:
+                qmaps.append(picture)
 
     try:
         episode, steps = run_episode(agent, agent.wrap(env), objects, scene, suite_seed,
@@ -130,10 +143,11 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
         env.close()
 
     # Initial view, one picture per motion (decided on the view before it), the result.
+    blank = np.full_like(qmaps[0], 24) if qmaps else None  # the Q-map panel before the first and after the last motion
     target = f"target {episode['target']} (object {target_id})"
     frames = [compose(snapshots[0], snapshots[0], "eye-in-hand: initial view", "overview", [
         f"{agent_name}: {objects} objects, scene {scene}, suite seed {suite_seed}",
-        f"{target}, {100 * episode['target_visible_fraction']:.0f}% visible (outlined in yellow)"])]
+        f"{target}, {100 * episode['target_visible_fraction']:.0f}% visible (outlined in yellow)"], extra=blank)]
     explained = []
     for k, step in enumerate(steps, start=1):
         header = f"step {k}/{max_motions}: {step['branch'] or step['action']}"
@@ -142,14 +156,15 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
         explained.append(step | {"acted_on_name": names.get(step["acted_on"]), "acted_on_reason": why,
                                  "explanation": [header, *lines]})
         frames.append(compose(snapshots[k - 1], snapshots[k], "decided on: yellow target, cyan acted on",
-                              "overview after the motion", [header, *lines], step["acted_on"]))
+                              "overview after the motion", [header, *lines], step["acted_on"],
+                              extra=qmaps[k - 1] if qmaps else None))
     verdict = (f"SUCCESS: {target} lifted after {episode['motions']} motions" if episode["success"]
                else f"FAILED ({episode['reason']}) after {episode['motions']} motions")
     frames.append(compose(snapshots[-1], snapshots[-1], "eye-in-hand: final view", "overview: final", [
         f"result: {verdict}",
         f"grasps {episode['grasps']}, removals {episode['removals']}, pushes {episode['pushes']}, "
         f"camera moves {episode['camera_moves']}, infeasible {episode['infeasible']}",
-        f"total reward {sum(s['reward'] for s in steps):+.0f}"]))
+        f"total reward {sum(s['reward'] for s in steps):+.0f}"], extra=blank))
 
     (out / "steps").mkdir(parents=True, exist_ok=True)
     for k, frame in enumerate(frames[:-1]):

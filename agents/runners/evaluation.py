@@ -157,6 +157,8 @@ def _step_fields(step: int, reward: float, motion: dict[str, Any], decision: dic
         "action_succeeded": bool(motion["succeeded"]), "reward": reward, "reason": motion["reason"],
         "lifted": motion["lifted"], "removed": " ".join(map(str, motion["removed"])),
         "displaced": " ".join(map(str, motion["displaced"])),
+        "pixel": decision.get("pixel", ""), "angle": decision.get("angle"), "q_grasp": decision.get("q_grasp"),
+        "q_push": decision.get("q_push"), "q_move": decision.get("q_move"), "why": decision.get("why", ""),
     }
 
 
