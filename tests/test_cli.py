@@ -76,13 +76,18 @@ def test_registry_mirrors_the_checkpoint_layout():
     # The registry replicates these paths to stay torch-free; they must agree with the loaders.
     from agents import registry
     from agents.common.checkpoint import CONFIG
+    from agents.pixelwise.base import SHIPPED_CHECKPOINTS as PIXELWISE_CHECKPOINTS
+    from agents.pixelwise.base import QMapAgent
     from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS, PPOAgent
 
-    assert registry.CHECKPOINT_CONFIG == CONFIG and registry.SHIPPED_CHECKPOINTS == SHIPPED_CHECKPOINTS
+    assert registry.CHECKPOINT_CONFIG == CONFIG and registry.SHIPPED_CHECKPOINTS == SHIPPED_CHECKPOINTS == PIXELWISE_CHECKPOINTS
     for name, entry in registry.AGENTS.items():
         if registry.is_available(name):
-            learned = issubclass(registry.agent_class(name), PPOAgent)
+            cls = registry.agent_class(name)
+            learned = issubclass(cls, PPOAgent | QMapAgent)
             assert entry.checkpoint == (name if learned else None), name
+            assert entry.trainer == ("ppo" if issubclass(cls, PPOAgent) else "offpolicy" if learned else None), name
+            assert entry.trainer is None or entry.trainer in registry.TRAINERS
 
 
 def test_eval_without_a_shipped_checkpoint_says_how_to_train(tmp_path, monkeypatch, capsys):

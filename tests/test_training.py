@@ -117,7 +117,8 @@ def test_a_folder_of_another_run_is_refused(run, change, names):
 
 
 @pytest.mark.parametrize("kwargs, error, message", [
-    (dict(agent_name="random"), TrainingError, "trainable agents: xpgrl, xpgrl-no-pg, xpgrl-no-nbv"),
+    (dict(agent_name="random"), TrainingError, "trainable agents: xpgrl, xpgrl-no-pg, xpgrl-no-nbv, vpg, hierarchical, mpgnet"),
+    (dict(agent_name="vpg", n_envs=2), TrainingError, "trains on one env"),
     (dict(agent_name="xpgrll"), UnknownAgentError, "did you mean 'xpgrl'"),
     (dict(steps=10), TrainingError, "at least one 64-step rollout"),
     (dict(seed=-1), TrainingError, "seeds must be >= 0"),
@@ -159,8 +160,9 @@ def _cli(argv: list[str], capsys) -> tuple[int, str, str]:
 
 @pytest.mark.parametrize("argv, message", [
     (["--agent", "xpgrll"], "did you mean 'xpgrl'"),
-    (["--agent", "random"], "trainable agents: xpgrl, xpgrl-no-pg, xpgrl-no-nbv"),
-    (["--agent", "vpg"], "not trained by this command"),
+    (["--agent", "random"], "trainable agents: xpgrl, xpgrl-no-pg, xpgrl-no-nbv, vpg, hierarchical, mpgnet"),
+    (["--agent", "vpg", "--envs", "2"], "trains on one env"),
+    (["--agent", "vpg", "--validation-objects", "5,x"], "comma-separated"),
     (["--agent", "xpgrl", "--steps", "10"], "steps"),
     (["--agent", "xpgrl", "--steps", "many"], "steps"),
     (["--agent", "xpgrl", "--seed", "-1"], "seed"),

@@ -1,0 +1,226 @@
+"""The three pixel-wise baselines: a few real training steps that save, resume, reload and predict identically;
+each one's branch choice on hand-set inputs; `xpgrl eval` on two scenes each."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import safetensors.numpy
+import safetensors.torch
+import torch
+
+from agents.common.checkpoint import CheckpointError
+from agents.common.module_checkpoint import REPLAY, TRAINER, load_modules
+from agents.pixelwise.hierarchical import FEATURES, HierarchicalAgent, summary_features
+from agents.pixelwise.mpgnet import CONFIDENT_GRASP, FREE_RING, GRASP_STAGE_STEPS, MPGNetAgent, heuristic
+from agents.pixelwise.networks import build_network
+from agents.pixelwise.observation import CHANNELS, GRID, HEIGHT_SCALE, PixelObservation
+from agents.pixelwise.vpg import TargetOrientedVPGAgent
+from agents.registry import agent_class
+from agents.runners.offpolicy import Validation, train_offpolicy
+from xpgrl_cli.app import main
+
+BASELINES = ("vpg", "hierarchical", "mpgnet")
+TINY = dict(num_objects=(3,), env_options={"image_size": (160, 120)}, validation=Validation(every=0, scenes=0))
+"""3 objects and a 160x120 camera: well under a second a step."""
+
+
+def _observation(target: bool = True, crowded: bool = False) -> PixelObservation:
+    """A hand-made heightmap: a 5 cm box (object 1) at rows/cols 30-40, the target (object 2) at 50-56, all seen."""
+    height = np.zeros((GRID, GRID), np.float32)
+    instance = np.zeros((GRID, GRID), np.int32)
+    height[30:40, 30:40], instance[30:40, 30:40] = 0.05, 1
+    if target:
+        height[50:56, 50:56], instance[50:56, 50:56] = 0.04, 2
+    if crowded:  # boxes all round the target
+        for rows, cols in ((slice(44, 50), slice(44, 62)), (slice(56, 62), slice(44, 62)), (slice(50, 56), slice(44, 50)),
+                           (slice(50, 56), slice(56, 62))):
+            height[rows, cols], instance[rows, cols] = 0.06, 3
+    is_target = instance == 2
+    image = np.zeros((len(CHANNELS), GRID, GRID), np.float32)
+    image[:3] = 0.5
+    image[3], image[4], image[5] = height / HEIGHT_SCALE, is_target, 1.0
+    return PixelObservation(image, height, instance, is_target, np.ones((GRID, GRID), bool))
+
+
+@pytest.fixture(scope="module", params=BASELINES)
+def run(request, tmp_path_factory) -> tuple[str, Path, object, object]:
+    """3 steps, then the same run asked for 6: the second call resumes from the first's checkpoint."""
+    name = request.param
+    out = tmp_path_factory.mktemp(name) / "run"
+    first = train_offpolicy(name, 3, 0, out, checkpoint_every=2, **TINY)
+    second = train_offpolicy(name, 6, 0, out, checkpoint_every=2, **TINY)
+    return name, out, first, second
+
+
+def test_training_saves_resumes_and_reloads_identically(run):
+    name, out, first, second = run
+    assert (first.steps_done, first.resumed_from, second.steps_done, second.resumed_from) == (3, 0, 6, 3)
+    newest = out / "checkpoints" / "step_000006"
+    assert (newest / REPLAY).is_file() and (newest / TRAINER).is_file() and (newest / "qmap.optimizer.safetensors").is_file()
+    assert not (out / "checkpoints" / "step_000003" / REPLAY).exists()  # only the newest keeps the training state
+    assert json.loads((newest / TRAINER).read_text())["step"] == 6
+    replay = safetensors.numpy.load_file(newest / REPLAY)
+    assert len(replay["qmap.surprise"]) >= 6  # every transition (VPG adds hindsight rows) survived the resume
+    # final/ holds the same networks as the newest periodic checkpoint, and only what inference needs.
+    final, periodic = (safetensors.torch.load_file(p / "weights.safetensors") for p in (out / "final", newest))
+    assert final.keys() == periodic.keys() and all(final[k].equal(periodic[k]) for k in final)
+    assert sorted(p.name for p in (out / "final").iterdir()) == ["config.json", "provenance.json", "weights.safetensors"]
+    assert sum(p.stat().st_size for p in (out / "final").iterdir()) < 10 * 2**20
+    # Training changed the weights, and two loads of final/ decide exactly alike.
+    cls = agent_class(name)
+    fresh = cls(untrained=True, seed=0)
+    trained, again = cls(checkpoint=out / "final"), cls(checkpoint=out / "final")
+    assert any(not p.equal(q) for p, q in zip(fresh.networks["qmap"].parameters(), trained.networks["qmap"].parameters()))
+    observation = _observation()
+    action, decision = trained.decide(observation)
+    assert np.array_equal(again.decide(observation)[0], action) and again.explain() == decision
+    assert np.array_equal(trained.q_maps(observation), again.q_maps(observation))
+    provenance = json.loads((out / "final" / "provenance.json").read_text())
+    assert provenance["steps"] == 6 and provenance["resumed_from"] == 3 and provenance["trainer"] == "offpolicy"
+
+
+def test_the_run_folder_is_the_ppo_paths(run):
+    name, out, _, _ = run
+    config = json.loads((out / "config.json").read_text())
+    assert config["agent"] == name and config["trainer"] == "offpolicy" and config["steps"] == 6
+    assert len((out / "command.txt").read_text().splitlines()) == 2
+    for session in ("from_000000", "from_000003"):
+        logs = out / "logs" / session
+        assert (logs / "progress.csv").is_file() and list(logs.glob("events.out.tfevents.*"))
+    header = (out / "logs" / "from_000000" / "progress.csv").read_text().splitlines()[0]
+    assert "train/qmap_loss" in header and "rollout/epsilon" in header
+
+
+def test_a_run_repeats_from_its_seed(tmp_path):
+    a, b = (train_offpolicy("vpg", 4, 5, tmp_path / n, checkpoint_every=100, **TINY) for n in ("a", "b"))
+    wa, wb = (safetensors.torch.load_file(r.final / "weights.safetensors") for r in (a, b))
+    assert all(wa[k].equal(wb[k]) for k in wa)
+
+
+def test_checkpoints_are_refused_for_the_wrong_agent_or_a_damaged_file(run, tmp_path):
+    name, out, _, _ = run
+    other = next(n for n in BASELINES if n != name)
+    with pytest.raises(CheckpointError, match=f"is for agent '{name}'"):
+        agent_class(other)(checkpoint=out / "final")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for item in (out / "final").iterdir():
+        (broken / item.name).write_bytes(item.read_bytes())
+    (broken / "weights.safetensors").write_bytes(b"\x80\x04not safetensors")  # a pickle's first bytes
+    with pytest.raises(CheckpointError, match="not a valid safetensors file"):
+        load_modules(broken, name, build_network)
+
+
+# Branch choices on hand-set inputs.
+@pytest.mark.parametrize("inputs, branch", [
+    ((0, 0.0, 0.9, 0.9, 0.0), "move"),  # target out of sight: move, whatever the Q-maps say
+    ((20, FREE_RING - 0.1, 0.0, 0.9, 0.9), "grasp"),  # seen and free: grasp it
+    ((20, FREE_RING + 0.3, CONFIDENT_GRASP, 0.9, 0.9), "grasp"),  # hemmed in, a confident grasp
+    ((20, FREE_RING + 0.3, 0.1, 0.6, 0.2), "push"),  # hemmed in, push more promising than move
+    ((20, FREE_RING + 0.3, 0.1, 0.2, 0.6), "move"),  # hemmed in, move more promising than push
+])
+def test_mpgnet_heuristic_on_hand_set_inputs(inputs, branch):
+    chosen, why = heuristic(*inputs)
+    assert chosen == branch and why
+
+
+def test_mpgnet_grasps_the_free_target_and_moves_a_neighbour_of_a_crowded_one():
+    agent = MPGNetAgent(untrained=True)
+    action, decision = agent.decide(_observation(target=True))
+    assert decision["branch"] == "grasp" and "free" in decision["why"]
+    assert _observation().instance[action[2], action[3]] == 2  # on the target
+    action, decision = agent.decide(_observation(target=False))
+    assert decision["branch"] == "move" and "out of sight" in decision["why"]
+    assert _observation(target=False).instance[action[2], action[3]] == 1  # an object, never the table
+    crowded = _observation(crowded=True)
+    action, decision = agent.decide(crowded)
+    assert decision["branch"] in ("move", "push") and "hemmed in" in decision["why"]
+    if decision["branch"] == "move":
+        assert crowded.instance[action[2], action[3]] == 3  # a neighbour, not the box far away
+    assert set(decision) >= {"q_move", "q_push", "q_grasp", "why"}
+
+
+def test_mpgnet_trains_its_grasp_branch_alone_first():
+    from agents.pixelwise.base import Exploration
+
+    agent = MPGNetAgent(untrained=True)
+    early = Exploration(0.0, np.random.default_rng(0), GRASP_STAGE_STEPS - 1)
+    _, decision = agent.decide(_observation(target=False), early)
+    assert decision["branch"] == "grasp" and "stage 1" in decision["why"]
+    _, decision = agent.decide(_observation(target=False), Exploration(0.0, np.random.default_rng(0), GRASP_STAGE_STEPS))
+    assert decision["branch"] == "move"
+
+
+def _hand_set_high_level(agent: HierarchicalAgent) -> None:
+    """Q(grasp) = 1 if the target is seen else 0; Q(push) = 0.5 always."""
+    net = agent.networks["high_level"].mlp
+    with torch.no_grad():
+        for layer in (net[0], net[2], net[4]):
+            layer.weight.zero_()
+            layer.bias.zero_()
+        net[0].weight[0, FEATURES.index("target_seen")] = 1.0
+        net[0].bias[1] = 1.0
+        net[2].weight[0, 0] = net[2].weight[1, 1] = 1.0
+        net[4].weight[1, 0] = 1.0  # grasp
+        net[4].weight[0, 1] = 0.5  # push
+
+
+def test_hierarchical_high_level_on_hand_set_inputs():
+    agent = HierarchicalAgent(untrained=True)
+    _hand_set_high_level(agent)
+    _, decision = agent.decide(_observation(target=True))
+    assert decision["branch"] == "grasp" and "high level Q grasp 1.000 >= push 0.500" in decision["why"]
+    _, decision = agent.decide(_observation(target=False))
+    assert decision["branch"] == "push" and "target unseen" in decision["why"]
+    maps = agent.q_maps(_observation())
+    features = summary_features(_observation(), maps.reshape(2, -1).max(axis=1), maps)
+    assert features.shape == (len(FEATURES),) and features[FEATURES.index("target_seen")] == 1.0
+    assert features[FEATURES.index("target_cells")] == pytest.approx(36 / 50)
+    assert features[FEATURES.index("observed")] == 1.0
+
+
+def test_vpg_is_greedy_over_push_and_grasp():
+    agent = TargetOrientedVPGAgent(untrained=True)
+    observation = _observation()
+    maps = agent.q_maps(observation)
+    action, decision = agent.decide(observation)
+    best = maps.reshape(2, -1).max(axis=1)
+    assert action[0] == int(np.argmax(best)) and maps[tuple(action)] == best.max()
+    assert decision[f"q_{decision['branch']}"] == pytest.approx(best.max())
+
+
+# The command line.
+def _cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    captured = capsys.readouterr()
+    return exit_info.value.code, captured.out, captured.err
+
+
+def test_eval_plays_two_scenes_and_records_the_decision_trace(run, tmp_path, capsys):
+    from reports.records import load_episodes, load_steps
+
+    name, out, _, _ = run
+    records = tmp_path / "eval"
+    code, _, err = _cli(["eval", "--agent", name, "--checkpoint", str(out / "final"), "--objects", "5", "--scenes", "2",
+                         "--workers", "1", "--image-size", "320x240", "--out", str(records), "--no-progress"], capsys)
+    assert code == 0, err
+    episodes, steps = load_episodes(records / "episodes.csv"), load_steps(records / "steps.csv")
+    assert len(episodes) == 2 and (episodes.checkpoint != "").all()
+    assert len(steps) == episodes.motions.sum() and (steps.why != "").all() and (steps.pixel != "").all()
+    assert steps.angle.between(0, 360).all() and steps.q_grasp.notna().all() and steps.q_push.notna().all()
+    assert steps.q_move.notna().all() == (name == "mpgnet")
+    assert set(steps.action) <= {"grasp", "push", "remove"}
+
+
+def test_untrained_and_trained_are_recorded_apart(tmp_path, capsys):
+    code, _, err = _cli(["eval", "--agent", "vpg", "--untrained", "--objects", "3", "--scenes", "1", "--workers", "1",
+                         "--image-size", "160x120", "--out", str(tmp_path), "--no-progress"], capsys)
+    assert code == 0, err
+    assert "untrained=True" in (tmp_path / "episodes.csv").read_text()
+    code, _, err = _cli(["eval", "--agent", "xpgrl", "--untrained", "--out", str(tmp_path / "x")], capsys)
+    assert code == 2 and "--untrained is for the pixel-wise baselines" in err
