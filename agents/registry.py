@@ -103,7 +103,7 @@ def trainer(name: str) -> str | None:
 
 def train_hint(name: str) -> str:
     """How to get a checkpoint for an agent without a shipped one, and how to pass it."""
-    steps = 10000 if trainer(name) == "ppo" else 2000
+    steps = 10000 if trainer(name) == "ppo" else 1500
     return (f"train one with `xpgrl train --agent {name} --steps {steps} --seed 0` and pass "
             f"--checkpoint runs/{name}-seed0/final")
 

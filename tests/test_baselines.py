@@ -14,6 +14,7 @@ import torch
 
 from agents.common.checkpoint import CheckpointError
 from agents.common.module_checkpoint import REPLAY, TRAINER, load_modules
+from agents.pixelwise.base import SHIPPED_CHECKPOINTS
 from agents.pixelwise.hierarchical import FEATURES, HierarchicalAgent, summary_features
 from agents.pixelwise.mpgnet import CONFIDENT_GRASP, FREE_RING, GRASP_STAGE_STEPS, MPGNetAgent, heuristic
 from agents.pixelwise.networks import build_network
@@ -201,20 +202,32 @@ def _cli(argv: list[str], capsys) -> tuple[int, str, str]:
     return exit_info.value.code, captured.out, captured.err
 
 
-def test_eval_plays_two_scenes_and_records_the_decision_trace(run, tmp_path, capsys):
+@pytest.mark.parametrize("name", BASELINES)
+def test_eval_plays_two_scenes_with_the_shipped_weights_and_records_the_decision_trace(name, tmp_path, capsys):
+    from agents.runners.evaluation import checkpoint_id
     from reports.records import load_episodes, load_steps
 
-    name, out, _, _ = run
+    shipped = SHIPPED_CHECKPOINTS / name
     records = tmp_path / "eval"
-    code, _, err = _cli(["eval", "--agent", name, "--checkpoint", str(out / "final"), "--objects", "5", "--scenes", "2",
-                         "--workers", "1", "--image-size", "320x240", "--out", str(records), "--no-progress"], capsys)
+    code, _, err = _cli(["eval", "--agent", name, "--objects", "5", "--scenes", "2", "--workers", "1",
+                         "--image-size", "320x240", "--out", str(records), "--no-progress"], capsys)
     assert code == 0, err
     episodes, steps = load_episodes(records / "episodes.csv"), load_steps(records / "steps.csv")
-    assert len(episodes) == 2 and (episodes.checkpoint != "").all()
+    assert len(episodes) == 2 and set(episodes.checkpoint) == {checkpoint_id(shipped)}
     assert len(steps) == episodes.motions.sum() and (steps.why != "").all() and (steps.pixel != "").all()
     assert steps.angle.between(0, 360).all() and steps.q_grasp.notna().all() and steps.q_push.notna().all()
     assert steps.q_move.notna().all() == (name == "mpgnet")
     assert set(steps.action) <= {"grasp", "push", "remove"}
+
+
+def test_shipped_checkpoints_come_from_one_training_commit():
+    provenance = {name: json.loads((SHIPPED_CHECKPOINTS / name / "provenance.json").read_text()) for name in BASELINES}
+    assert len({p["commit"] for p in provenance.values()}) == 1
+    assert {p["steps"] for p in provenance.values()} == {1500} and {p["trainer"] for p in provenance.values()} == {"offpolicy"}
+    for name in BASELINES:
+        files = [p for p in (SHIPPED_CHECKPOINTS / name).iterdir() if p.suffix in (".json", ".safetensors")]
+        assert sum(p.stat().st_size for p in files) <= 10 * 2**20
+        assert agent_class(name)().checkpoint.config["agent"] == name  # loads, by default, without pickle
 
 
 def test_untrained_and_trained_are_recorded_apart(tmp_path, capsys):
