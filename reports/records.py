@@ -31,7 +31,8 @@ fixed-threshold); `reason` is the env's end reason (success, motion_limit, ...).
 short hash of the code that played the episode (`-dirty` if the tree had changes) and `config_hash`
 a hash of the env and perception configuration (`agents.runners.provenance`)."""
 
-ADDED_COLUMNS: dict[str, str] = {"options": "", "commit": "", "config_hash": ""}
+ADDED_COLUMNS: dict[str, str] = {"options": "", "commit": "", "config_hash": "", "pixel": "", "angle": "", "q_grasp": "",
+                                  "q_push": "", "q_move": "", "why": ""}
 """Columns added after files were first written, with the value an older file without them means
 ("" = not recorded). Such files load with the value filled in, and are rewritten with the columns before
 anything is appended."""
@@ -39,9 +40,12 @@ anything is appended."""
 STEP_COLUMNS: tuple[str, ...] = (
     *KEY_COLUMNS, "step", "action", "q_target", "q_occlude", "tau1", "tau2", "branch", "acted_on",
     "action_succeeded", "reward", "reason", "lifted", "removed", "displaced",
+    "pixel", "angle", "q_grasp", "q_push", "q_move", "why",
 )
 """`step` counts from 1; `action` is the primitive executed, `reason` the motion's outcome;
-`removed` and `displaced` are space-separated object ids."""
+`removed` and `displaced` are space-separated object ids. The pixel-wise baselines fill `pixel`
+("row col" of the heightmap cell acted on), `angle` (degrees), the best Q of each of their branches
+(`q_grasp`, `q_push`, `q_move`: MPGNet's move is the remove primitive) and `why` the branch was chosen."""
 
 # How each column is parsed back; "?" marks columns that may be empty.
 _KINDS: dict[str, str] = {
@@ -52,6 +56,7 @@ _KINDS: dict[str, str] = {
     "step": "int", "action": "str", "q_target": "float?",
     "q_occlude": "float?", "tau1": "float?", "tau2": "float?", "branch": "str", "acted_on": "int?",
     "action_succeeded": "bool", "reward": "float", "lifted": "int?", "removed": "str", "displaced": "str",
+    "pixel": "str", "angle": "float?", "q_grasp": "float?", "q_push": "float?", "q_move": "float?", "why": "str",
 }
 _KIND_NAMES = {"int": "a whole number", "float": "a number", "bool": "True or False"}
 

@@ -28,7 +28,7 @@ from agents.common.checkpoint import (
     save_checkpoint,
 )
 from agents.common.networks import network_config
-from agents.registry import AGENTS
+from agents.registry import AGENTS, make_agent, trainer
 from agents.thresholds.ablations import NoNBVAgent, NoPriorityGuidanceAgent
 from agents.thresholds.xpgrl import XPGRLAgent
 
@@ -174,7 +174,10 @@ def test_shipped_checkpoints_load_and_are_small(agent):
     assert (directory / CONFIG).is_file(), f"the registry says {agent} ships a checkpoint in {directory}"
     assert sum(p.stat().st_size for p in directory.iterdir()) <= 10 * 2**20
     assert not (directory / OPTIMIZER).exists()
-    load_checkpoint(directory, agent)
+    if trainer(agent) == "ppo":
+        load_checkpoint(directory, agent)
+    else:  # the pixel-wise baselines: module checkpoints, loaded by the agent from its shipped folder
+        make_agent(agent)
 
 
 # Refusals: each one a CheckpointError with one line naming the file.
