@@ -27,7 +27,7 @@ def test_demo_writes_gif_pictures_and_trace(tmp_path, capsys):
     episode, steps = record["episode"], record["steps"]
     assert len(steps) == episode["motions"] >= 1 and episode["options"] == "tau2=0.4"
     for k, step in enumerate(steps, start=1):
-        assert step["step"] == k and step["tau1"] == pytest.approx(0.5) and step["tau2"] == pytest.approx(0.4)
+        assert step["step"] == k and step["tau1"] == pytest.approx(0.3) and step["tau2"] == pytest.approx(0.4)
         assert isinstance(step["q_target"], float)
         assert step["branch"] in ("grasp_target", "remove_occluder", "next_best_view")
         assert step["explanation"][0].startswith(f"step {k}/10: {step['branch']}")

@@ -79,7 +79,7 @@ def test_run_episode_rows_follow_the_schema(tmp_path):
     episodes, steps = load_episodes(tmp_path / "episodes.csv"), load_steps(tmp_path / "steps.csv")
     check_consistent(episodes, steps)
     fixed = steps[steps.agent == "fixed-threshold"]
-    assert (fixed.tau1 == 0.5).all() and fixed.branch.isin(["grasp_target", "remove_occluder", "next_best_view"]).all()
+    assert (fixed.tau1 - 0.3).abs().max() < 1e-6 and fixed.branch.isin(["grasp_target", "remove_occluder", "next_best_view"]).all()
     assert steps[steps.agent == "random"].tau1.isna().all()  # no thresholds: empty cells
     assert recorded_keys(tmp_path / "episodes.csv") == {("fixed-threshold", 4, 0, 0), ("random", 4, 1, 0)}
 
@@ -274,14 +274,14 @@ def test_resuming_with_other_weights_is_refused(tmp_path):
 
 def test_resuming_with_other_options_is_refused(tmp_path, capsys):
     out = tmp_path / "eval"
-    evaluate("fixed-threshold", {"tau1": 0.5}, objects=(3,), scenes=1, workers=1, out=out, progress=False,
+    evaluate("fixed-threshold", {"tau1": 0.3}, objects=(3,), scenes=1, workers=1, out=out, progress=False,
              image_size=SMALL)
-    assert list(load_episodes(out / "episodes.csv").options) == [""]  # 0.5 is the default
+    assert list(load_episodes(out / "episodes.csv").options) == [""]  # 0.3 is the default
     before = (out / "episodes.csv").read_text()
-    code, _, err = run_cli(["eval", "--agent", "fixed-threshold", "--tau1", "0.3", "--objects", "3", "--scenes", "2",
+    code, _, err = run_cli(["eval", "--agent", "fixed-threshold", "--tau1", "0.5", "--objects", "3", "--scenes", "2",
                             "--workers", "1", "--image-size", "160x120", "--no-progress", "--out", str(out)], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert "options '(defaults)', not 'tau1=0.3'" in err and "another output folder" in err
+    assert "options '(defaults)', not 'tau1=0.5'" in err and "another output folder" in err
     assert (out / "episodes.csv").read_text() == before
     # The same options spelled otherwise (no --tau1) resume: nothing to play.
     evaluate("fixed-threshold", {}, objects=(3,), scenes=1, workers=1, out=out, progress=False, image_size=SMALL)
@@ -289,8 +289,8 @@ def test_resuming_with_other_options_is_refused(tmp_path, capsys):
 
 
 def test_options_id_names_what_differs_from_the_defaults():
-    assert options_id("fixed-threshold", {}) == options_id("fixed-threshold", {"tau1": 0.5, "tau2": 0.5}) == ""
-    assert options_id("fixed-threshold", {"tau2": 1, "tau1": 0.3, "checkpoint": "x"}) == "tau1=0.3 tau2=1.0"
+    assert options_id("fixed-threshold", {}) == options_id("fixed-threshold", {"tau1": 0.3, "tau2": 0.5}) == ""
+    assert options_id("fixed-threshold", {"tau2": 1, "tau1": 0.4, "checkpoint": "x"}) == "tau1=0.4 tau2=1.0"
     assert options_id("random", {"seed": 3}) == "seed=3"
 
 

@@ -87,7 +87,7 @@ def preset_suite(preset: str, objects: str, suite_seed: int, scenes: int | None)
 AgentOption = Annotated[str, typer.Option("--agent", help="Registered agent name (see `xpgrl agents`).")]
 CheckpointOption = Annotated[Path | None, typer.Option(help="Checkpoint folder of a learned agent.")]
 SuiteSeedOption = Annotated[int, typer.Option(help="Seed of the scene suite.", min=0)]
-Tau1Option = Annotated[float | None, typer.Option(help="Target-grasp threshold (fixed-threshold; default 0.5).",
+Tau1Option = Annotated[float | None, typer.Option(help="Target-grasp threshold (fixed-threshold; default 0.3, tuned).",
                                                   min=0.0, max=1.0)]
 Tau2Option = Annotated[float | None, typer.Option(help="Occluder-removal threshold (fixed-threshold; default 0.5).",
                                                   min=0.0, max=1.0)]

@@ -129,7 +129,7 @@ def weights_id(agent: Any, options: Mapping[str, Any]) -> str:
 def options_id(agent_name: str, options: Mapping[str, Any]) -> str:
     """The `options` column: the constructor options other than the checkpoint that differ from their defaults.
 
-    Sorted `name=value` pairs joined by spaces, "" when all are defaults, so `tau1=0.5` (the default) and no
+    Sorted `name=value` pairs joined by spaces, "" when all are defaults, so `tau1=0.3` (the default) and no
     --tau1 agree. Numbers for a float parameter are written as floats (`tau1=1` and `tau1=1.0` agree).
     """
     defaults = {name: parameter.default for name, parameter in inspect.signature(agent_class(agent_name)).parameters.items()

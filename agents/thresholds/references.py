@@ -16,11 +16,14 @@ class FixedThresholdAgent:
     `tau2_unseen`, if given, replaces tau2 while the target mask (observation channel 0) is empty: a
     context rule a threshold policy could learn from what it sees ("look before removing"), to measure
     how much context-dependent thresholds could add over constant ones.
+
+    The default thresholds are the winner of the grid search on the validation suite
+    (`scripts/threshold_grid.py --scenes 15 --suite-seed 1`: tau1 0.3, tau2 0.5; README).
     """
 
     name = "fixed-threshold"
 
-    def __init__(self, tau1: float = 0.5, tau2: float = 0.5, tau2_unseen: float | None = None,
+    def __init__(self, tau1: float = 0.3, tau2: float = 0.5, tau2_unseen: float | None = None,
                  scorer: str = "analytic", seed: int = 0) -> None:
         tau2_unseen = tau2 if tau2_unseen is None else tau2_unseen
         if not all(0.0 <= tau <= 1.0 for tau in (tau1, tau2, tau2_unseen)):
