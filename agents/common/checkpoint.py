@@ -273,16 +273,20 @@ def _read_safetensors(path: Path, framework: str) -> tuple[dict[str, Any], dict[
         raise CheckpointError(f"{path}: not a valid safetensors file ({_one_line(error)})") from None
 
 
-def read_config(directory: Path, agent_name: str | None = None) -> dict[str, Any]:
-    """config.json of a checkpoint folder, checked for format, version and (if given) the agent name."""
+def read_folder_config(directory: Path, required: tuple[str, ...]) -> tuple[Path, dict[str, Any]]:
+    """(path, contents) of config.json in a checkpoint folder that holds every file of `required`."""
     directory = Path(directory)
     if not directory.is_dir():
         raise CheckpointError(f"{directory}: no such checkpoint folder")
-    for name in REQUIRED:
+    for name in required:
         if not (directory / name).is_file():
-            raise CheckpointError(f"{directory / name}: missing (a checkpoint folder holds {', '.join(REQUIRED)})")
-    path = directory / CONFIG
-    config = _read_json(path)
+            raise CheckpointError(f"{directory / name}: missing (a checkpoint folder holds {', '.join(required)})")
+    return directory / CONFIG, _read_json(directory / CONFIG)
+
+
+def read_config(directory: Path, agent_name: str | None = None) -> dict[str, Any]:
+    """config.json of a checkpoint folder, checked for format, version and (if given) the agent name."""
+    path, config = read_folder_config(directory, REQUIRED)
     if config.get("format") != FORMAT or config.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: not an {FORMAT} version {FORMAT_VERSION} config "
                               f"(format {config.get('format')!r}, version {config.get('format_version')!r})")

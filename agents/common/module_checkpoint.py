@@ -36,6 +36,7 @@ from agents.common.checkpoint import (
     _read_json,
     _read_safetensors,
     _save_optimizer,
+    read_folder_config,
 )
 
 MODULE_FORMAT_VERSION = 1
@@ -91,14 +92,7 @@ def save_modules(directory: Path, agent_name: str, networks: Mapping[str, nn.Mod
 
 def read_module_config(directory: Path, agent_name: str | None = None) -> dict[str, Any]:
     """config.json of a module checkpoint, checked for files, format, version and (if given) the agent."""
-    directory = Path(directory)
-    if not directory.is_dir():
-        raise CheckpointError(f"{directory}: no such checkpoint folder")
-    for name in REQUIRED:
-        if not (directory / name).is_file():
-            raise CheckpointError(f"{directory / name}: missing (a checkpoint folder holds {', '.join(REQUIRED)})")
-    path = directory / CONFIG
-    config = _read_json(path)
+    path, config = read_folder_config(directory, REQUIRED)
     if (config.get("format") != FORMAT or config.get("format_version") != MODULE_FORMAT_VERSION
             or config.get("policy") != POLICY):
         raise CheckpointError(f"{path}: not an {FORMAT} version {MODULE_FORMAT_VERSION} {POLICY} config")
