@@ -9,6 +9,10 @@ top-down grasps, pushes and camera moves that random agents and Gymnasium's chec
 `a[0]` picks the primitive (< -1/3 grasp, < 1/3 push, else move_camera); see `decode_action`.
 Every step is one motion, infeasible ones included, so an episode has at most `max_motions` steps.
 
+Scenes. Each reset builds its scene once and plays it from a snapshot (`envs.scene_cache`):
+`scene_cache` names a folder where snapshots are kept for the next reset of the same scene (sweeps
+play each scene once per agent); None keeps them in memory only.
+
 Observations are the eye-in-hand frame after the motion: colour, z-depth (m), instance ids (0 is
 background), the camera pose and the target's instance id. `frame()` returns it as a perception Frame.
 """
@@ -26,6 +30,7 @@ from gymnasium import spaces
 from envs.objects import ObjectSpec, builtin_catalogue, load_objects_dir
 from envs.presets import build_scene_or_preset
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, MotionResult, MoveCameraCommand, PushCommand, execute
+from envs.scene_cache import SceneCache
 from envs.scenes import MAX_OBJECTS, SceneInfo, SceneSpec
 from envs.world import World
 from perception.frame import REALSENSE_D435, CameraIntrinsics, Frame, look_at, ring_view
@@ -44,7 +49,8 @@ class MechanicalSearchEnv(gym.Env):
 
     def __init__(self, num_objects: int | Sequence[int] = 10, suite_seed: int = 0, target: str | None = None,
                  objects_dir: str | Path | None = None, image_size: tuple[int, int] = (640, 480),
-                 renderer: str = "raycast", max_motions: int = MOTION_LIMIT, render_mode: str | None = None) -> None:
+                 renderer: str = "raycast", max_motions: int = MOTION_LIMIT, render_mode: str | None = None,
+                 scene_cache: str | Path | None = None) -> None:
         counts = (num_objects,) if isinstance(num_objects, (int, np.integer)) else tuple(num_objects)
         self.catalogue: dict[str, ObjectSpec] = (load_objects_dir(objects_dir) if objects_dir is not None
                                                  else builtin_catalogue())
@@ -60,6 +66,7 @@ class MechanicalSearchEnv(gym.Env):
         width, height = image_size
         self.intrinsics: CameraIntrinsics = REALSENSE_D435.scaled(width, height)
         self.world = World(self.intrinsics, renderer)
+        self.scene_cache = SceneCache(scene_cache, self.catalogue)
         self.observation_space = spaces.Dict({
             "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
             "depth": spaces.Box(0.0, 3.0, (height, width), np.float32),
@@ -82,8 +89,8 @@ class MechanicalSearchEnv(gym.Env):
         options = options or {}
         num_objects = int(options.get("num_objects", self.object_counts[self.np_random.integers(len(self.object_counts))]))
         scene_index = int(options.get("scene_index", self.np_random.integers(0, 2**31 - 1)))
-        self.scene = build_scene_or_preset(self.world, SceneSpec(num_objects, scene_index, self.suite_seed, self.target),
-                                           self.catalogue)
+        spec = SceneSpec(num_objects, scene_index, self.suite_seed, self.target)
+        self.scene = self.scene_cache.build(self.world, spec, self.catalogue, build_scene_or_preset)
         self.motions = 0
         self._frame = self.world.observe()
         return self._observation(), self._info(None, "")

@@ -24,3 +24,16 @@ def catalogue():
     from envs.objects import builtin_catalogue
 
     return builtin_catalogue()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def scene_cache_folder(tmp_path_factory):
+    """One scene cache for the session (not the user's): sweeps in several tests build each scene once."""
+    folder = tmp_path_factory.mktemp("scene-cache")
+    saved = os.environ.get("XPGRL_SCENE_CACHE")
+    os.environ["XPGRL_SCENE_CACHE"] = str(folder)
+    yield folder
+    if saved is None:
+        os.environ.pop("XPGRL_SCENE_CACHE", None)
+    else:
+        os.environ["XPGRL_SCENE_CACHE"] = saved

@@ -122,11 +122,13 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
     import imageio.v3 as iio
 
     from envs.mechanical_search_env import MechanicalSearchEnv
+    from envs.scene_cache import default_cache_folder
     from perception.pictures import write_png
 
     agent = build_agent(agent_name, agent_options)
     env_options = {"image_size": tuple(image_size)} | ({"objects_dir": str(objects_dir)} if objects_dir else {})
-    env = MechanicalSearchEnv(num_objects=objects, suite_seed=suite_seed, render_mode="rgb_array", **env_options)
+    env = MechanicalSearchEnv(num_objects=objects, suite_seed=suite_seed, render_mode="rgb_array",
+                              scene_cache=default_cache_folder(), **env_options)
     snapshots: list[Snapshot] = []
     reasons: list[str] = []  # per motion, why the object acted on was an occluder
     qmaps: list[np.ndarray] = []  # per motion, the Q-maps it was chosen on (pixel-wise baselines)

@@ -233,10 +233,11 @@ class _Runner:
 
     def run(self, objects: int, scene: int) -> tuple[Row, list[Row]]:
         from envs.mechanical_search_env import MechanicalSearchEnv
+        from envs.scene_cache import default_cache_folder
 
         if objects not in self.envs:
             self.envs[objects] = MechanicalSearchEnv(num_objects=objects, suite_seed=self.setup.suite_seed,
-                                                     **self.setup.env_options())
+                                                     scene_cache=default_cache_folder(), **self.setup.env_options())
         # Wrap per episode: an agent keeps a handle on the env it last wrapped.
         env = self.agent.wrap(self.envs[objects])
         setup = self.setup
