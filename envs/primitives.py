@@ -13,6 +13,7 @@ import numpy as np
 
 from envs.world import World
 from perception.grasp_types import PREGRASP_DISTANCE
+from perception.profiling import phase
 from perception.task import LIFT_HEIGHT, REACH_RADIUS
 
 
@@ -90,6 +91,11 @@ def execute(world: World, command: Command) -> MotionResult:
     """Run one command in `world` and report; the hand ends back at the viewpoint."""
     if isinstance(command, InfeasibleCommand):
         return MotionResult(command.primitive, feasible=False, succeeded=False, reason=command.reason)
+    with phase(f"physics: {getattr(command, 'primitive', 'unknown')}"):
+        return _execute(world, command)
+
+
+def _execute(world: World, command: Command) -> MotionResult:
     before = {i: world.object_pose(i)[:3, 3].copy() for i in world.objects}
     if isinstance(command, GraspCommand):
         result = _grasp(world, command.pose, command.width, intended=None)

@@ -30,6 +30,7 @@ from envs.objects import ObjectSpec
 from envs.scenes import SceneInfo, SceneSpec
 from envs.simulation import pybullet
 from envs.world import SceneObject, World
+from perception.profiling import phase
 
 SNAPSHOT_VERSION = 1
 CACHE_ENV = "XPGRL_SCENE_CACHE"
@@ -126,9 +127,11 @@ class SceneCache:
         key, path = self.key(spec), self.path(spec)
         snapshot = self._read(path, key)
         if snapshot is None:
-            snapshot = SceneSnapshot.of(world, builder(world, spec, catalogue))
+            with phase("reset: build scene", absorb=True):
+                snapshot = SceneSnapshot.of(world, builder(world, spec, catalogue))
             self._write(path, snapshot.to_json(key))
-        return snapshot.spawn(world, catalogue)
+        with phase("reset: spawn snapshot", absorb=True):
+            return snapshot.spawn(world, catalogue)
 
     def _read(self, path: Path | None, key: str) -> SceneSnapshot | None:
         if path is None or not path.is_file():

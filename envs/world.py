@@ -11,6 +11,7 @@ from envs.hand import CAMERA_IN_HAND, Hand
 from envs.objects import ObjectSpec, spawn
 from envs.simulation import Simulation
 from perception.frame import REALSENSE_D435, CameraIntrinsics, Frame
+from perception.profiling import timed
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,7 @@ class World:
         """body id -> instance id of every object in the scene."""
         return {o.body: o.object_id for o in self.objects.values()}
 
+    @timed("observation (raycast camera)")
     def observe(self, cam_to_world: np.ndarray | None = None, intrinsics: CameraIntrinsics | None = None,
                 only: tuple[int, ...] | None = None) -> Frame:
         """The eye-in-hand frame from the current viewpoint (or `cam_to_world`).

@@ -28,6 +28,7 @@ import numpy as np
 
 from perception.frame import BACKGROUND_ID, Frame
 from perception.grasp_types import PANDA_HAND, PREGRASP_DISTANCE, Grasp, GripperGeometry
+from perception.profiling import phase, timed
 
 if TYPE_CHECKING:
     from perception.grasp_model import LearnedGraspScorer
@@ -160,6 +161,7 @@ class GraspDetector:
         """
         return self.detect_with_blockers(frame, gripper, only)[0]
 
+    @timed("grasp detection")
     def detect_with_blockers(self, frame: Frame, gripper: GripperGeometry = PANDA_HAND,
                              only: Collection[int] | None = None) -> tuple[list[Grasp], dict[int, set[int]]]:
         """`detect`, plus per object the ids of the other objects that rejected some of its candidates.
@@ -170,8 +172,8 @@ class GraspDetector:
         object_stride = scaled_stride(frame, self.object_stride)
         scene_stride = scaled_stride(frame, self.scene_stride)
         objects = object_clouds(frame, object_stride)
-        if not objects:
-            return [], {}
+        if not objects or (only is not None and not any(label in objects for label in only)):
+            return [], {}  # nothing to grasp (NBV scores many virtual views with no target in sight)
         scene_pts, scene_labels = back_project(frame, scene_stride)
         # The table is checked analytically (min_hand_z), so its points need not be tested.
         keep = (scene_labels != BACKGROUND_ID) | (scene_pts[:, 2] > self.table_z)
@@ -189,7 +191,8 @@ class GraspDetector:
             found, blockers[label] = self._object_grasps(context, gripper)
             grasps.extend(found)
         if self.scorer != "analytic" and grasps:
-            scores = learned_scorer(self.scorer).score(frame, grasps)
+            with phase("grasp scoring (learned model)"):
+                scores = learned_scorer(self.scorer).score(frame, grasps)
             grasps = [replace(g, score=float(s), details={**g.details, "analytic_score": g.score})
                       for g, s in zip(grasps, scores)]
         grasps.sort(key=lambda g: g.score, reverse=True)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.frame import Frame
+from perception.profiling import timed
 from perception.task import WORKSPACE_HALF_EXTENT
 
 Bounds = tuple[tuple[float, float], tuple[float, float]]
@@ -52,6 +53,7 @@ def grid_shape(bounds: Bounds, resolution: float) -> tuple[int, int]:
     return int(round((ymax - ymin) / resolution)), int(round((xmax - xmin) / resolution))
 
 
+@timed("heightmap")
 def heightmap(frame: Frame, bounds: Bounds = WORKSPACE, resolution: float = 0.0025) -> Heightmap:
     """Project every depth return into the grid and keep the highest point per cell."""
     rows, cols = grid_shape(bounds, resolution)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.frame import CameraIntrinsics, Frame, ring_view
+from perception.profiling import timed
 from perception.task import REACH_RADIUS, WORKSPACE_CENTRE
 from perception.tsdf import TargetTSDF
 
@@ -70,6 +71,7 @@ def candidate_views(center: np.ndarray | None, current_position: np.ndarray | No
     return poses
 
 
+@timed("next-best view (renders and scores)", absorb=True)
 def next_best_view(tsdf: TargetTSDF, candidates: Sequence[np.ndarray], score_fn: Callable[[Frame], float],
                    current_pose: np.ndarray | None, intrinsics: CameraIntrinsics, target_id: int,
                    render_size: tuple[int, int] = (160, 120), gain_tie: float = 0.005) -> NBVResult:

@@ -28,6 +28,7 @@ import numpy as np
 import open3d as o3d
 
 from perception.frame import BACKGROUND_ID, CameraIntrinsics, Frame, pixel_rays, rays_to_table
+from perception.profiling import timed
 from perception.task import WORKSPACE_HALF_EXTENT
 
 OTHER_SURFACE_ID = 10_000
@@ -97,6 +98,7 @@ class TargetTSDF:
 
     # Fusion.
 
+    @timed("TSDF fusion")
     def integrate(self, frame: Frame) -> None:
         """Fuse one frame's depth and its target / non-target labels (pixels outside the volume ignored)."""
         depth = self._depth_inside_volume(frame)

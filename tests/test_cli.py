@@ -146,6 +146,9 @@ def test_scene_writes_pictures(tmp_path, capsys):
     (["scene", "--bogus"], "bogus"),
     (["scene", "--target", "unicorn"], "unicorn"),
     (["bench", "--objects", "5,x"], "comma-separated"),
+    (["bench", "--rows", "step,warp"], "rows must be some of"),
+    (["bench", "--profile-agent", "nobody"], "unknown agent"),
+    (["bench", "--ppo-steps", "100"], "64-step rollouts"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, message):
     out = tmp_path / "out"

@@ -1,8 +1,10 @@
-"""`xpgrl bench`: what an env step costs, against a bare TinyRenderer frame of the same scene."""
+"""`xpgrl bench`: what an env step, a sweep, Table I and PPO training cost here, and where an episode's time goes."""
 
 from __future__ import annotations
 
-from typing import Annotated
+import json
+from pathlib import Path
+from typing import Annotated, Any
 
 import typer
 
@@ -10,29 +12,122 @@ from perception.task import OBJECT_COUNTS
 
 DEFAULT_COUNTS = ",".join(map(str, OBJECT_COUNTS))
 """The paper's object counts as a --objects default."""
+ROWS = ("step", "sweep", "table", "ppo", "profile")
+AIMS = {"ratio": "<= 1.0 at every count", "growth": "<= 1.5x", "sweep": ">= 120", "table": "<= 15 min",
+        "ppo": "<= 1,800 s"}
+"""Issue 13's aims, printed beside what was measured."""
 
 
 def bench(
-    objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = DEFAULT_COUNTS,
-    scenes: Annotated[int, typer.Option(help="Scenes per object count.", min=1)] = 3,
-    steps: Annotated[int, typer.Option(help="Random motions per scene.", min=1)] = 6,
+    objects: Annotated[str, typer.Option(help="Comma-separated object counts of the env-step rows.")] = DEFAULT_COUNTS,
+    scenes: Annotated[int, typer.Option(help="Scenes per object count of the env-step rows.", min=1)] = 3,
+    steps: Annotated[int, typer.Option(help="Random motions per scene of the env-step rows.", min=1)] = 6,
+    rows: Annotated[str, typer.Option(help=f"Which measurements, comma-separated: {', '.join(ROWS)}.")] = ",".join(ROWS),
+    sweep_scenes: Annotated[int, typer.Option(help="Episodes of the fixed-threshold sweep (10 objects).", min=1)] = 12,
+    table_scenes: Annotated[int, typer.Option(help="Scenes per count and method behind the Table I estimate.",
+                                              min=1)] = 2,
+    ppo_steps: Annotated[int, typer.Option(help="PPO steps timed per env count (a multiple of 64).", min=64)] = 128,
+    profile_agent: Annotated[str, typer.Option(help="Agent of the phase profile.")] = "fixed-threshold",
+    profile_objects: Annotated[int, typer.Option(help="Object count of the phase profile.", min=1, max=30)] = 15,
+    profile_scenes: Annotated[int, typer.Option(help="Episodes of the phase profile.", min=1)] = 4,
+    out: Annotated[Path | None, typer.Option(help="Also write bench.json and profile.csv here.")] = None,
 ) -> None:
-    """Median ms per env step (one motion + the new observation) at each object count, on one core."""
+    """Issue 13's table (env step vs a TinyRenderer frame, its growth, sweep and Table I rates, PPO), then a
+    profile of one agent's episodes by phase. Figures are short runs extrapolated; compare ratios of one run."""
     counts = parse_counts(objects)
+    chosen = parse_rows(rows)
+    if profile_agent not in _agent_names():
+        raise typer.BadParameter(f"unknown agent {profile_agent!r}", param_hint="--profile-agent")
+    if ppo_steps % 64:
+        raise typer.BadParameter(f"PPO trains whole 64-step rollouts, got {ppo_steps}", param_hint="--ppo-steps")
+    if out is not None and out.exists() and not out.is_dir():
+        raise typer.BadParameter(f"{out} is a file, not a folder", param_hint="--out")
     import os
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from rich.console import Console
     from rich.table import Table
 
-    from envs.benchmark import measure
+    console = Console()
+    figures: dict[str, Any] = {}
+    table = Table("figure", "measured", "aim", title="xpgrl bench (issue 13)")
+    if "step" in chosen:
+        from envs.benchmark import measure
 
-    table = Table("objects", "step ms", "observe ms", "tiny frame ms", "step / tiny frame", "reset ms")
-    for n in counts:
-        cost = measure(n, scenes=scenes, steps=steps)
-        table.add_row(str(n), f"{cost.step_ms:.1f}", f"{cost.observe_ms:.1f}", f"{cost.tiny_frame_ms:.1f}",
-                      f"{cost.ratio:.2f}", f"{cost.reset_ms:.0f}")
-    Console().print(table)
+        costs = {n: measure(n, scenes=scenes, steps=steps) for n in counts}
+        figures["step"] = {n: vars(c) | {"ratio": c.ratio} for n, c in costs.items()}
+        ratios = " / ".join(f"{c.ratio:.2f}" for c in costs.values())
+        table.add_row(f"env step / TinyRenderer frame, {'/'.join(map(str, counts))} objects", ratios, AIMS["ratio"])
+        if len(counts) > 1:
+            growth = costs[counts[-1]].step_ms / costs[counts[0]].step_ms
+            figures["growth"] = growth
+            table.add_row(f"step cost growth {counts[0]} -> {counts[-1]} objects", f"{growth:.2f}x", AIMS["growth"])
+    from agents.runners import benchmarks
+
+    if "sweep" in chosen:
+        rate = benchmarks.sweep_rate(scenes=sweep_scenes)
+        figures["sweep"] = vars(rate)
+        table.add_row(f"episodes per minute, fixed-threshold, 10 objects, 2 workers ({rate.episodes} episodes)",
+                      f"{rate.cold_per_minute:.0f} cold cache, {rate.warm_per_minute:.0f} warm", AIMS["sweep"])
+    if "table" in chosen:
+        estimate = benchmarks.table_one_estimate(scenes=table_scenes)
+        figures["table"] = {"scenes_per_count": estimate.scenes_per_count, "seconds": estimate.seconds,
+                            "minutes_for_table": estimate.minutes_for_table}
+        table.add_row(f"Table I sweep (1,600 episodes), 2 cores; from {table_scenes} scenes per cell",
+                      f"{estimate.minutes_for_table:.1f} min", AIMS["table"])
+    if "ppo" in chosen:
+        rates = {n: benchmarks.ppo_steps_per_second(n, steps=ppo_steps) for n in (1, 2)}
+        figures["ppo"] = {"steps_per_second": rates, "seconds_for_10000": {n: 10_000 / r for n, r in rates.items()}}
+        table.add_row(f"10,000 PPO steps of xpgrl, 1 / 2 envs; from {ppo_steps} steps",
+                      f"{10_000 / rates[1]:,.0f} / {10_000 / rates[2]:,.0f} s "
+                      f"({rates[1]:.2f} / {rates[2]:.2f} steps/s)", AIMS["ppo"])
+    if table.row_count:
+        console.print(table)
+    profile_rows: list[tuple[str, float, int, float]] = []
+    if "profile" in chosen:
+        recorder, motions = benchmarks.profile_episodes(profile_agent, profile_objects, profile_scenes)
+        shares = recorder.shares()
+        profile = Table("phase", "s", "calls", "share", title=f"{profile_agent}, {profile_objects} objects, "
+                        f"{profile_scenes} episodes, {motions} motions, {recorder.total:.1f} s, cold scene cache")
+        for name, share in shares.items():
+            seconds = recorder.seconds.get(name, share * recorder.total)
+            profile_rows.append((name, seconds, recorder.calls.get(name, 0), share))
+            profile.add_row(name, f"{seconds:.2f}", str(recorder.calls.get(name, "")), f"{100 * share:.0f} %")
+        figures["profile"] = {"agent": profile_agent, "objects": profile_objects, "episodes": profile_scenes,
+                              "motions": motions, "total_s": recorder.total}
+        console.print(profile)
+    if out is not None:
+        _write(out, figures, profile_rows)
+
+
+def _write(out: Path, figures: dict[str, Any], profile_rows: list[tuple[str, float, int, float]]) -> None:
+    """bench.json and profile.csv, each written whole or not at all."""
+    import pandas as pd
+
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"bench.json": json.dumps(figures, indent=2, default=str) + "\n"}
+    if profile_rows:
+        files["profile.csv"] = pd.DataFrame(profile_rows, columns=["phase", "seconds", "calls", "share"]).to_csv(
+            index=False)
+    for name, text in files.items():
+        scratch = out / f".{name}.tmp"
+        scratch.write_text(text)
+        scratch.replace(out / name)
+
+
+def _agent_names() -> set[str]:
+    from agents.registry import AGENTS
+
+    return set(AGENTS)
+
+
+def parse_rows(text: str) -> set[str]:
+    """'step,ppo' -> {'step', 'ppo'}; each one of ROWS."""
+    chosen = {part.strip() for part in text.split(",") if part.strip()}
+    unknown = sorted(chosen - set(ROWS))
+    if not chosen or unknown:
+        raise typer.BadParameter(f"rows must be some of {', '.join(ROWS)}, got {text!r}", param_hint="--rows")
+    return chosen
 
 
 def parse_counts(text: str) -> list[int]:

@@ -35,6 +35,7 @@ from agents.common.processes import SINGLE_THREADED, environment
 from agents.protocol import Agent
 from agents.registry import agent_class, check_name, make_agent
 from agents.runners.provenance import config_hash, source_commit
+from perception.profiling import phase
 from perception.task import OBJECT_COUNTS
 from reports.metrics import metrics
 from reports.records import (
@@ -167,7 +168,8 @@ def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int,
     steps: list[Row] = []
     state, episode_start, done = None, np.ones((1,), dtype=bool), False
     while not done:
-        action, state = agent.predict(observation, state=state, episode_start=episode_start, deterministic=True)
+        with phase("policy"):
+            action, state = agent.predict(observation, state=state, episode_start=episode_start, deterministic=True)
         observation, reward, terminated, truncated, info = env.step(action)
         episode_start = np.zeros((1,), dtype=bool)
         motion = info["motion"]

@@ -1,0 +1,118 @@
+"""What sweeps, Table I and training cost on this machine, and where an episode's time goes (`xpgrl bench`).
+
+Each figure comes from a short run extrapolated linearly (episodes per minute; Table I's 1,600
+episodes; 10,000 PPO steps). The machines are shared and noisy: compare figures measured in one run.
+Every measurement uses its own fresh scene cache, so "cold" means every scene is built and "warm"
+means every scene is read back, as in a second sweep over the same suite.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+from envs.scene_cache import CACHE_ENV
+from perception.profiling import PhaseRecorder, recording
+
+TABLE_ONE_AGENTS = ("xpgrl", "vpg", "hierarchical", "mpgnet")
+"""The methods of the paper's Table I."""
+TABLE_ONE_COUNTS = (5, 10, 15, 20)
+TABLE_ONE_SCENES = 100
+BENCH_SUITE_SEED = 1
+"""A validation suite: benchmarks choose nothing, but they never touch the test suite either."""
+
+
+@contextmanager
+def fresh_scene_cache() -> Iterator[Path]:
+    """A new, empty scene cache for the block (workers inherit it through the environment)."""
+    saved = os.environ.get(CACHE_ENV)
+    with tempfile.TemporaryDirectory(prefix="xpgrl-bench-cache-") as folder:
+        os.environ[CACHE_ENV] = folder
+        try:
+            yield Path(folder)
+        finally:
+            if saved is None:
+                os.environ.pop(CACHE_ENV, None)
+            else:
+                os.environ[CACHE_ENV] = saved
+
+
+def _sweep_seconds(agent: str, objects: Sequence[int], scenes: int, workers: int) -> float:
+    from agents.runners.evaluation import evaluate
+
+    with tempfile.TemporaryDirectory(prefix="xpgrl-bench-eval-") as out:
+        start = time.perf_counter()
+        evaluate(agent, {}, objects=tuple(objects), scenes=scenes, suite_seed=BENCH_SUITE_SEED, workers=workers,
+                 out=Path(out), progress=False)
+        return time.perf_counter() - start
+
+
+@dataclass(frozen=True)
+class SweepRate:
+    episodes: int
+    cold_per_minute: float
+    """Every scene built (a first sweep over a suite)."""
+    warm_per_minute: float
+    """Every scene read back from the cache (any later sweep of the suite)."""
+
+
+def sweep_rate(agent: str = "fixed-threshold", objects: int = 10, scenes: int = 12, workers: int = 2) -> SweepRate:
+    """Episodes per minute of `xpgrl eval` (worker start-up included), with a cold and then a warm cache."""
+    with fresh_scene_cache():
+        cold = _sweep_seconds(agent, (objects,), scenes, workers)
+        warm = _sweep_seconds(agent, (objects,), scenes, workers)
+    return SweepRate(scenes, 60.0 * scenes / cold, 60.0 * scenes / warm)
+
+
+@dataclass(frozen=True)
+class TableOneEstimate:
+    scenes_per_count: int
+    seconds: dict[str, float]
+    """Per method, the measured sweep's wall time (methods in TABLE_ONE_AGENTS order, sharing one cache)."""
+
+    @property
+    def minutes_for_table(self) -> float:
+        """The measured time scaled to 100 scenes per count."""
+        return sum(self.seconds.values()) * TABLE_ONE_SCENES / self.scenes_per_count / 60.0
+
+
+def table_one_estimate(scenes: int = 2, workers: int = 2) -> TableOneEstimate:
+    """Table I's four methods at 5/10/15/20 objects on `scenes` scenes each, in the order a real sweep runs them."""
+    seconds = {}
+    with fresh_scene_cache():
+        for agent in TABLE_ONE_AGENTS:
+            seconds[agent] = _sweep_seconds(agent, TABLE_ONE_COUNTS, scenes, workers)
+    return TableOneEstimate(scenes, seconds)
+
+
+def ppo_steps_per_second(n_envs: int, steps: int = 128, agent: str = "xpgrl", seed: int = 0) -> float:
+    """`xpgrl train --agent xpgrl` throughput: environment steps per second over `steps` steps, PPO updates included."""
+    from agents.runners.training import train
+
+    with tempfile.TemporaryDirectory(prefix="xpgrl-bench-train-") as out:
+        result = train(agent, steps, seed, Path(out) / "run", n_envs=n_envs, checkpoint_every=10 * steps)
+    return (result.steps_done - result.resumed_from) / result.wall_time_s
+
+
+def profile_episodes(agent: str = "fixed-threshold", objects: int = 15, scenes: int = 4,
+                     suite_seed: int = BENCH_SUITE_SEED) -> tuple[PhaseRecorder, int]:
+    """Phases of `scenes` episodes played in this process from a cold cache; returns (recorder, motions)."""
+    from agents.runners.evaluation import _Runner, _Setup
+
+    motions = 0
+    with fresh_scene_cache():
+        runner = _Runner(_Setup(agent, {}, suite_seed))
+        try:
+            runner.run(objects, scenes)  # warm-up: imports, networks, first shapes (not measured)
+            with recording() as recorder:
+                for scene in range(scenes):
+                    _, steps = runner.run(objects, scene)
+                    motions += len(steps)
+        finally:
+            runner.close()
+    return recorder, motions
