@@ -33,6 +33,9 @@ from perception.profiling import phase, timed
 if TYPE_CHECKING:
     from perception.grasp_model import LearnedGraspScorer
 
+DEFAULT_SCORER = "analytic"
+"""The grasp scorer every detector uses unless told otherwise: "analytic" or "learned" (`GraspDetector.scorer`).
+A checkpoint records the scorer it was trained with and keeps it (`agents.thresholds.xpgrl.PPOAgent`)."""
 FEATURES: tuple[str, ...] = ("antipodal", "width_margin", "pad_overlap", "clearance", "verticality",
                              "visible_support", "height", "burden")
 """Score features, all in [0, 1], in the order of `ScoreModel.weights`."""
@@ -149,7 +152,7 @@ class GraspDetector:
     """An object resting on another stands this much higher over its footprint."""
     score_model: ScoreModel = DEFAULT_SCORE_MODEL
     """Feature weights (refittable)."""
-    scorer: str = "analytic"
+    scorer: str = DEFAULT_SCORER
     """"analytic" (`score_model` over the features), "learned" (the shipped `perception.grasp_model`,
     which re-scores the same candidates from their grasp-frame patches) or a fitted model's folder."""
 

@@ -288,3 +288,20 @@ def test_action_kind_must_match_the_agent(checkpoint):
 def test_provenance_must_be_json(checkpoint):
     (checkpoint / PROVENANCE).write_bytes(b"\x80\x04")
     _refused(checkpoint, PROVENANCE)
+
+
+def test_a_checkpoint_keeps_the_grasp_scorer_it_was_trained_with(tmp_path):
+    from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS, XPGRLAgent
+    from envs.mechanical_search_env import MechanicalSearchEnv
+
+    shipped = XPGRLAgent()
+    assert "perception" not in shipped.checkpoint.config and shipped.scorer == "analytic"  # trained before the record
+    copy = tmp_path / "xpgrl"
+    shutil.copytree(SHIPPED_CHECKPOINTS / "xpgrl", copy)
+    config = json.loads((copy / "config.json").read_text())
+    (copy / "config.json").write_text(json.dumps(config | {"perception": {"scorer": "learned"}}))
+    env = XPGRLAgent(checkpoint=copy).wrap(MechanicalSearchEnv(num_objects=3, image_size=(160, 120)))
+    try:
+        assert env.perception.detector.scorer == "learned"
+    finally:
+        env.close()

@@ -205,11 +205,13 @@ def _aliases(module: torch.nn.Module) -> tuple[dict[str, torch.Tensor], dict[str
 # Saving.
 def save_checkpoint(directory: Path, agent_name: str, model: PPO, normalization: Normalization,
                     ppo: PPOConfig, provenance: Mapping[str, Any], network: Mapping[str, Any] | None = None,
-                    with_optimizer: bool = False, observation_space: spaces.Space | None = None) -> Path:
+                    with_optimizer: bool = False, observation_space: spaces.Space | None = None,
+                    perception: Mapping[str, Any] | None = None) -> Path:
     """Write a checkpoint folder atomically (a scratch folder renamed into place) and return it.
 
     `observation_space` is what the agent's env wrapper produces (VecNormalize's `venv.observation_space`);
     the model's own space is the normalised one (VecNormalize turns uint8 images into float32 boxes).
+    `perception` (e.g. the grasp scorer) is what the agent's perception was trained with; it keeps it.
     """
     directory = Path(directory)
     scratch = directory.with_name(f".{directory.name}.partial")
@@ -222,7 +224,7 @@ def save_checkpoint(directory: Path, agent_name: str, model: PPO, normalization:
         "policy_observation": space_config(model.observation_space), "action": space_config(model.action_space),
         "network": dict(network or network_config()), "ppo": asdict(ppo), "num_timesteps": int(model.num_timesteps),
         "n_updates": int(model._n_updates),
-    }
+    } | ({"perception": dict(perception)} if perception else {})
     (scratch / CONFIG).write_text(json.dumps(config, indent=2) + "\n")
     unique, _ = _aliases(policy)
     # Bytes written by Python, not safetensors' save_file: that one creates files readable by the owner only.

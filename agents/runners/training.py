@@ -49,6 +49,7 @@ from agents import registry
 from agents.common.checkpoint import CONFIG, OPTIMIZER, Normalization, PPOConfig, build_model, load_checkpoint, save_checkpoint
 from agents.common.networks import network_config
 from agents.common.processes import SINGLE_THREADED, environment
+from perception.grasps import DEFAULT_SCORER
 from perception.task import OBJECT_COUNTS, TRAIN_SUITE_SEED
 
 TRAINABLE = registry.TRAINABLE
@@ -83,6 +84,8 @@ class RunConfig:
     """PPO settings (the paper's)."""
     network: dict[str, Any] = field(default_factory=network_config)
     """The network as plain data (`agents.common.networks.network_config`)."""
+    scorer: str = DEFAULT_SCORER
+    """The grasp scorer the agent's perception uses; the checkpoint records it and the agent keeps it."""
 
     def as_json(self) -> dict[str, Any]:
         """Plain data, as config.json stores it (tuples become lists)."""
@@ -221,7 +224,7 @@ def _run(config: RunConfig, steps: int, checkpoint_every: int, out_dir: Path, co
         checkpoint = load_checkpoint(latest[1], config.agent)
         final = save_checkpoint(out_dir / "final", config.agent, checkpoint.model, checkpoint.normalization,
                                 config.ppo, checkpoint.provenance, config.network,
-                                observation_space=checkpoint.observation_space)
+                                observation_space=checkpoint.observation_space, perception={"scorer": config.scorer})
         return TrainResult(out_dir, final, done, done, time.perf_counter() - start)
 
     # A new run is seeded by `seed`; a resumed session by (seed, steps done), so it does not replay the first.
@@ -252,7 +255,7 @@ def _run(config: RunConfig, steps: int, checkpoint_every: int, out_dir: Path, co
             folder = out_dir / "final" if final else out_dir / "checkpoints" / f"step_{model.num_timesteps:06d}"
             saved = save_checkpoint(folder, config.agent, model, Normalization.from_vec_normalize(vec), config.ppo,
                                     record, config.network, with_optimizer=not final,
-                                    observation_space=vec.venv.observation_space)
+                                    observation_space=vec.venv.observation_space, perception={"scorer": config.scorer})
             if not final:  # only the newest checkpoint needs Adam's state (it doubles the size)
                 for other in (out_dir / "checkpoints").glob("step_*"):
                     if other != saved:
@@ -281,7 +284,7 @@ def _run(config: RunConfig, steps: int, checkpoint_every: int, out_dir: Path, co
 
 # Environments.
 def _make_env(agent_name: str, num_objects: tuple[int, ...], suite_seed: int, env_options: dict[str, Any],
-              worker: bool) -> gym.Env:
+              scorer: str, worker: bool) -> gym.Env:
     """One training env: the raw env, the agent's wrapper, then Monitor (episode returns for the logs)."""
     if worker:  # a subprocess: one thread each, the cores are shared by the envs
         os.environ["OMP_NUM_THREADS"] = "1"
@@ -290,13 +293,13 @@ def _make_env(agent_name: str, num_objects: tuple[int, ...], suite_seed: int, en
     from envs.mechanical_search_env import MechanicalSearchEnv
 
     env = MechanicalSearchEnv(num_objects=num_objects, suite_seed=suite_seed, **env_options)
-    return Monitor(agent_class(agent_name).wrapper(env))
+    return Monitor(agent_class(agent_name).wrapper(env, scorer=scorer))
 
 
 def make_vec_env(config: RunConfig) -> VecEnv:
     """`n_envs` training envs: in this process for one, else forkserver workers (fork can deadlock with OpenMP)."""
     options = {k: tuple(v) if isinstance(v, list) else v for k, v in config.env_options.items()}
-    make = partial(_make_env, config.agent, config.num_objects, config.suite_seed, options)
+    make = partial(_make_env, config.agent, config.num_objects, config.suite_seed, options, config.scorer)
     if config.n_envs == 1:
         return DummyVecEnv([partial(make, worker=False)])
     with environment(**SINGLE_THREADED):  # inherited by the forkserver before torch loads in the workers

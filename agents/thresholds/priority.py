@@ -16,7 +16,7 @@ import numpy as np
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, MoveCameraCommand, RemoveCommand
 from perception.frame import Frame
 from perception.grasp_types import Grasp
-from perception.grasps import GraspDetector
+from perception.grasps import DEFAULT_SCORER, GraspDetector
 from perception.nbv import NBVResult, candidate_views, next_best_view
 from perception.occlusion import GraspSummary, target_and_occluder_scores, target_quality
 from perception.tsdf import TargetTSDF
@@ -86,7 +86,7 @@ class PriorityPerception:
     max_failures_per_object: int = 2
 
     def __init__(self, use_nbv: bool = True, nbv_render_size: tuple[int, int] = (160, 120),
-                 tsdf_stride: int = 2, scorer: str = "analytic") -> None:
+                 tsdf_stride: int = 2, scorer: str = DEFAULT_SCORER) -> None:
         self.use_nbv = use_nbv
         self.nbv_render_size = nbv_render_size
         # Fuse every n-th pixel: at 640x480 and 0.6 m a pixel is ~1 mm, five times finer than a voxel.

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
+from perception.grasps import DEFAULT_SCORER
 
 
 class FixedThresholdAgent:
@@ -24,7 +25,7 @@ class FixedThresholdAgent:
     name = "fixed-threshold"
 
     def __init__(self, tau1: float = 0.3, tau2: float = 0.5, tau2_unseen: float | None = None,
-                 scorer: str = "analytic", seed: int = 0) -> None:
+                 scorer: str = DEFAULT_SCORER, seed: int = 0) -> None:
         tau2_unseen = tau2 if tau2_unseen is None else tau2_unseen
         if not all(0.0 <= tau <= 1.0 for tau in (tau1, tau2, tau2_unseen)):
             raise ValueError(f"thresholds must lie in [0, 1], got tau1={tau1}, tau2={tau2}, tau2_unseen={tau2_unseen}")

@@ -16,6 +16,7 @@ from gymnasium import spaces
 
 from agents.thresholds.priority import SKILLS, Branch, Decision, PriorityPerception, choose_branch, is_manipulation, plan
 from envs.primitives import Command, GraspCommand, InfeasibleCommand, RemoveCommand
+from perception.grasps import DEFAULT_SCORER
 from perception.odm import policy_observation
 
 POLICY_IMAGE_SIZE = (160, 120)
@@ -30,7 +31,7 @@ class _PriorityEnv(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
-                 scorer: str = "analytic") -> None:
+                 scorer: str = DEFAULT_SCORER) -> None:
         super().__init__(env)
         self.image_size = image_size
         self.perception = PriorityPerception(use_nbv=use_nbv, scorer=scorer)
@@ -81,7 +82,7 @@ class ThresholdEnv(_PriorityEnv):
     """
 
     def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
-                 scorer: str = "analytic") -> None:
+                 scorer: str = DEFAULT_SCORER) -> None:
         super().__init__(env, use_nbv, image_size, scorer)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
@@ -109,7 +110,7 @@ class SkillEnv(_PriorityEnv):
     """The No-Priority-Guidance action: 0 grasp the target, 1 remove an occluder, 2 next-best view."""
 
     def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
-                 scorer: str = "analytic") -> None:
+                 scorer: str = DEFAULT_SCORER) -> None:
         super().__init__(env, use_nbv, image_size, scorer)
         self.action_space = spaces.Discrete(len(SKILLS))
 

@@ -18,6 +18,8 @@ from agents.common.checkpoint import CONFIG, CheckpointError, load_checkpoint
 from agents.thresholds.wrappers import ThresholdEnv
 
 SHIPPED_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
+UNRECORDED_SCORER = "analytic"
+"""The scorer of checkpoints whose config.json has no "perception" entry: every one trained before it existed."""
 """`<agent name>/` folders shipped inside the package (copies of a training run's `final/`)."""
 
 
@@ -51,8 +53,13 @@ class PPOAgent:
                                   f"--checkpoint runs/{cls.name}-seed0/final")
         return directory
 
+    @property
+    def scorer(self) -> str:
+        """The grasp scorer the policy was trained with (checkpoints from before the record: the analytic one)."""
+        return str(self.checkpoint.config.get("perception", {}).get("scorer", UNRECORDED_SCORER))
+
     def wrap(self, env: gym.Env) -> gym.Env:
-        wrapped = type(self).wrapper(env)
+        wrapped = type(self).wrapper(env, scorer=self.scorer)
         expected = self.checkpoint.observation_space
         if wrapped.observation_space != expected:
             raise ValueError(f"{self.name}: the wrapped env observes {wrapped.observation_space}, the checkpoint "
