@@ -45,7 +45,9 @@ def grasp_patches(frame: Frame, grasps: Sequence[Grasp]) -> tuple[np.ndarray, np
         return images, scalars
     points, labels = back_project(frame, scaled_stride(frame, POINT_STRIDE))
     pixels = np.bincount(frame.instance.ravel(), minlength=int(frame.instance.max()) + 1)
-    reach = np.sqrt(2.0) * PATCH_HALF_WIDTH + DEPTH_RANGE
+    # The patch's box (+-half width across x and y, +-depth range along z, in grasp axes) lies in the
+    # ball of this radius around the TCP, whatever the grasp's orientation: no point outside it is binned.
+    reach = float(np.sqrt(2.0 * PATCH_HALF_WIDTH**2 + DEPTH_RANGE**2))
     # One crop per object around all its candidates' TCPs, then each candidate's cube inside it.
     by_object: dict[int, list[int]] = {}
     for k, grasp in enumerate(grasps):
@@ -56,8 +58,9 @@ def grasp_patches(frame: Frame, grasps: Sequence[Grasp]) -> tuple[np.ndarray, np
         crop_points, crop_labels = points[crop], labels[crop]
         count = int(pixels[object_id]) if object_id < len(pixels) else 0
         for k, tcp in zip(ks, tcps):
-            near = np.abs(crop_points - tcp).max(axis=1) <= reach
-            local = (crop_points[near] - tcp) @ grasps[k].pose[:3, :3]  # rows in grasp axes (x, y, z)
+            offsets = crop_points - tcp
+            near = np.einsum("ij,ij->i", offsets, offsets) <= reach**2
+            local = offsets[near] @ grasps[k].pose[:3, :3]  # rows in grasp axes (x, y, z)
             images[k] = _bin(local, crop_labels[near], object_id)
             scalars[k] = _scalars(grasps[k], count)
     return images, scalars
