@@ -33,7 +33,7 @@ from perception.profiling import phase, timed
 if TYPE_CHECKING:
     from perception.grasp_model import LearnedGraspScorer
 
-DEFAULT_SCORER = "analytic"
+DEFAULT_SCORER = "learned"
 """The grasp scorer every detector uses unless told otherwise: "analytic" or "learned" (`GraspDetector.scorer`).
 A checkpoint records the scorer it was trained with and keeps it (`agents.thresholds.xpgrl.PPOAgent`)."""
 FEATURES: tuple[str, ...] = ("antipodal", "width_margin", "pad_overlap", "clearance", "verticality",

@@ -289,7 +289,9 @@ def test_resuming_with_other_options_is_refused(tmp_path, capsys):
 
 
 def test_options_id_names_what_differs_from_the_defaults():
-    assert options_id("fixed-threshold", {}) == options_id("fixed-threshold", {"tau1": 0.3, "tau2": 0.5}) == ""
+    assert options_id("fixed-threshold", {}) == options_id("fixed-threshold", {"tau1": 0.3, "tau2": 0.3}) == ""
+    assert options_id("fixed-threshold", {"scorer": "analytic", "tau2": 0.5}) == "scorer=analytic"  # its tuned tau2
+    assert options_id("fixed-threshold", {"tau2": 0.5}) == "tau2=0.5"
     assert options_id("fixed-threshold", {"tau2": 1, "tau1": 0.4, "checkpoint": "x"}) == "tau1=0.4 tau2=1.0"
     assert options_id("random", {"seed": 3}) == "seed=3"
 
@@ -397,7 +399,7 @@ def test_eval_cli_prints_the_summary(tmp_path, capsys):
     assert code == 0, err
     assert "success %" in stdout and "efficiency" in stdout
     steps = load_steps(out / "steps.csv")
-    assert steps.tau1.to_numpy() == pytest.approx(0.4) and steps.tau2.to_numpy() == pytest.approx(0.5)
+    assert steps.tau1.to_numpy() == pytest.approx(0.4) and steps.tau2.to_numpy() == pytest.approx(0.3)  # tuned, learned
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -128,7 +128,7 @@ def test_the_shipped_model_prefers_a_centred_grasp_to_one_with_a_finger_in_the_a
 def test_the_detector_rescoring_keeps_candidates_and_records_the_analytic_score(tmp_path):
     _, folder = _saved(tmp_path)
     view, _ = _box_view()
-    analytic = GraspDetector().detect(view)
+    analytic = GraspDetector(scorer="analytic").detect(view)
     learned = GraspDetector(scorer=str(folder)).detect(view)
     assert len(learned) == len(analytic)
     assert sorted(g.details["analytic_score"] for g in learned) == sorted(g.score for g in analytic)

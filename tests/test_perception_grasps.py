@@ -230,7 +230,13 @@ def test_target_quality_is_q_target_without_the_rest(target_id: int) -> None:
     meshes = [_box(1, (0.05, 0.05, 0.05), 0.0, 0.0), _box(2, (0.04, 0.12, 0.10), 0.06, 0.0),
               _cylinder(3, 0.03, 0.08, -0.05, 0.06), _box(4, (0.03, 0.03, 0.03), 0.0, 0.0, 0.05)]
     frame = _view(meshes, target_id=target_id)
-    assert target_quality(frame) == summarise(frame).q_target > 0.0
+    analytic = GraspDetector(scorer="analytic")
+    assert target_quality(frame, detector=analytic) == summarise(frame, detector=analytic).q_target > 0.0  # exactly
+    # The learned model scores a batch of candidates at once; another batch (the target's alone) moves
+    # its scores in the last bits (oneDNN blocks convolutions by batch size), never by more.
+    learned = GraspDetector(scorer="learned")
+    assert target_quality(frame, detector=learned) == pytest.approx(summarise(frame, detector=learned).q_target,
+                                                                    abs=1e-6)
 
 
 def test_with_the_target_out_of_sight_the_occluder_hiding_the_most_table_goes_first() -> None:

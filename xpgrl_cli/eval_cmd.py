@@ -87,15 +87,15 @@ def preset_suite(preset: str, objects: str, suite_seed: int, scenes: int | None)
 AgentOption = Annotated[str, typer.Option("--agent", help="Registered agent name (see `xpgrl agents`).")]
 CheckpointOption = Annotated[Path | None, typer.Option(help="Checkpoint folder of a learned agent.")]
 SuiteSeedOption = Annotated[int, typer.Option(help="Seed of the scene suite.", min=0)]
-Tau1Option = Annotated[float | None, typer.Option(help="Target-grasp threshold (fixed-threshold; default 0.3, tuned).",
-                                                  min=0.0, max=1.0)]
-Tau2Option = Annotated[float | None, typer.Option(help="Occluder-removal threshold (fixed-threshold; default 0.5).",
-                                                  min=0.0, max=1.0)]
+Tau1Option = Annotated[float | None, typer.Option(
+    help="Target-grasp threshold (fixed-threshold; default: tuned for the scorer, 0.3).", min=0.0, max=1.0)]
+Tau2Option = Annotated[float | None, typer.Option(
+    help="Occluder-removal threshold (fixed-threshold; default: tuned, 0.3 learned / 0.5 analytic).", min=0.0, max=1.0)]
 Tau2UnseenOption = Annotated[float | None, typer.Option(
     help="Occluder-removal threshold while the target is out of sight (fixed-threshold; default: --tau2).",
     min=0.0, max=1.0)]
 ScorerOption = Annotated[str | None, typer.Option(
-    help="Grasp scorer (fixed-threshold): analytic (default), learned (the shipped model) or a model folder.")]
+    help="Grasp scorer (fixed-threshold): learned (default, the shipped model), analytic or a model folder.")]
 UntrainedOption = Annotated[bool, typer.Option(help="Baselines: freshly seeded networks instead of the trained "
                                                     "ones (what learning adds is measured against it).")]
 ImageSizeOption = Annotated[str, typer.Option(help="Eye-in-hand camera WIDTHxHEIGHT (smaller is faster; "

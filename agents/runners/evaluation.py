@@ -133,8 +133,11 @@ def options_id(agent_name: str, options: Mapping[str, Any]) -> str:
     Sorted `name=value` pairs joined by spaces, "" when all are defaults, so `tau1=0.3` (the default) and no
     --tau1 agree. Numbers for a float parameter are written as floats (`tau1=1` and `tau1=1.0` agree).
     """
-    defaults = {name: parameter.default for name, parameter in inspect.signature(agent_class(agent_name)).parameters.items()
+    cls = agent_class(agent_name)
+    defaults = {name: parameter.default for name, parameter in inspect.signature(cls).parameters.items()
                 if parameter.default is not inspect.Parameter.empty}
+    if hasattr(cls, "option_defaults"):  # defaults that depend on other options (fixed-threshold's on its scorer)
+        defaults |= cls.option_defaults(dict(options))
     pairs = []
     for name in sorted(options):
         value, default = options[name], defaults.get(name, inspect.Parameter.empty)

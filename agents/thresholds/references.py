@@ -10,6 +10,9 @@ import numpy as np
 from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
 from perception.grasps import DEFAULT_SCORER
 
+TUNED_THRESHOLDS = {"learned": (0.3, 0.3), "analytic": (0.3, 0.5)}
+"""Per grasp scorer, the (tau1, tau2) that won the grid search on validation suite 1 (15 scenes per count)."""
+
 
 class FixedThresholdAgent:
     """Algorithm 1 with constant (tau1, tau2): what learning the thresholds adds is measured against it.
@@ -18,14 +21,23 @@ class FixedThresholdAgent:
     context rule a threshold policy could learn from what it sees ("look before removing"), to measure
     how much context-dependent thresholds could add over constant ones.
 
-    The default thresholds are the winner of the grid search on the validation suite
-    (`scripts/threshold_grid.py --scenes 15 --suite-seed 1`: tau1 0.3, tau2 0.5; README).
+    The default thresholds are the scorer's winner of the grid search on the validation suite
+    (`scripts/threshold_grid.py --scenes 15 --suite-seed 1 [--scorer analytic]`, `TUNED_THRESHOLDS`; README).
     """
 
     name = "fixed-threshold"
 
-    def __init__(self, tau1: float = 0.3, tau2: float = 0.5, tau2_unseen: float | None = None,
+    @classmethod
+    def option_defaults(cls, options: dict[str, Any]) -> dict[str, float]:
+        """The thresholds an agent built with `options` takes when not given (they depend on the scorer)."""
+        tau1, tau2 = TUNED_THRESHOLDS.get(options.get("scorer", DEFAULT_SCORER), TUNED_THRESHOLDS[DEFAULT_SCORER])
+        return {"tau1": tau1, "tau2": tau2}
+
+    def __init__(self, tau1: float | None = None, tau2: float | None = None, tau2_unseen: float | None = None,
                  scorer: str = DEFAULT_SCORER, seed: int = 0) -> None:
+        tuned = self.option_defaults({"scorer": scorer})  # a model folder's: the shipped learned model's
+        tau1 = tuned["tau1"] if tau1 is None else tau1
+        tau2 = tuned["tau2"] if tau2 is None else tau2
         tau2_unseen = tau2 if tau2_unseen is None else tau2_unseen
         if not all(0.0 <= tau <= 1.0 for tau in (tau1, tau2, tau2_unseen)):
             raise ValueError(f"thresholds must lie in [0, 1], got tau1={tau1}, tau2={tau2}, tau2_unseen={tau2_unseen}")
