@@ -1,11 +1,12 @@
 """Evaluation: run an agent over seeded scene suites and record every episode and motion.
 
 `run_episode` plays one scene and returns its rows (`reports.records` schema). `evaluate` plays every
-(object count, scene) pair not yet in `out/episodes.csv` on K worker processes, appending each
+(object count, scene) pair not yet in `out/episodes.csv` on K worker processes or Ray actors
+(`agents.runners.backends`), appending each
 episode's rows as it finishes, so an interrupted sweep resumes where it stopped.
 
-Rows are meant to depend only on (agent, options, objects, scene, suite_seed), not on the worker count
-or the finishing order (apart from `wall_time_s`): every worker builds its own agent and envs, and
+Rows are meant to depend only on (agent, options, objects, scene, suite_seed), not on the worker count,
+the backend or the finishing order (apart from `wall_time_s`): every worker builds its own agent and envs, and
 `begin_episode` gets a seed of the scene alone. The files are in finishing order; `reports.records`
 loads them sorted. (Known exception: a next-best-view pose can differ in its last bit between
 processes, since `perception.tsdf` averages target points in open3d's hash-map order.)
@@ -16,24 +17,24 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import inspect
-import multiprocessing
-import os
 import signal
+import socket
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from agents.common.processes import SINGLE_THREADED, environment
 from agents.protocol import Agent
 from agents.registry import agent_class, check_name, make_agent
+from agents.runners.backends import LOCAL, Backend, play, session
 from agents.runners.provenance import config_hash, source_commit
 from perception.task import OBJECT_COUNTS
 from reports.metrics import metrics
@@ -248,54 +249,32 @@ class _Runner:
             env.close()
 
 
-_SETUP: _Setup | None = None
-_WORKER: _Runner | None = None
+def _worker_runner(setup: _Setup) -> _Runner:
+    """A worker process's or actor's `_Runner`, once it has checked that it runs the parent's configuration.
 
-
-def _init_worker(setup: _Setup) -> None:
-    global _SETUP
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it terminates the pool
-    _SETUP = setup
-
-
-def _work(episode: tuple[int, int]) -> tuple[Row, list[Row]]:
-    global _WORKER
-    if _WORKER is None:  # built by the first task, not the initializer: Pool respawns a failing initializer forever
-        assert _SETUP is not None, "worker not initialised"
-        _WORKER = _Runner(_SETUP)
-        if "torch" in sys.modules:  # one thread per worker: the workers already fill the cores
-            sys.modules["torch"].set_num_threads(1)
-    return _WORKER.run(*episode)
+    Rows carry the parent's `config_hash`; a Ray node with other code installed (or a tree edited
+    since the sweep started) would record other code's episodes under it.
+    """
+    mine = config_hash(setup.env_options())
+    if mine != setup.config:
+        raise EvaluationError(f"a worker on {socket.gethostname()} runs env/perception configuration {mine}, not "
+                              f"{setup.config}: install the same commit on every node")
+    return _Runner(setup)
 
 
 def _play(todo: Iterable[tuple[int, int]], workers: int, setup: _Setup, agent: Any,
-          record: Callable[[tuple[Row, list[Row]]], None]) -> None:
-    """Play `todo` in this process (one worker) or on `workers` spawned processes, recording results as they come.
+          record: Callable[[tuple[Row, list[Row]]], None], backend: Backend = LOCAL) -> None:
+    """Play `todo` on `backend` (one local worker: in this process, on `agent`), recording results as they come.
 
-    Spawn, not fork: a forked child of a process that has run open3d/OpenMP can deadlock. SIGTERM raises
-    Stopped here, so the workers are terminated before they could write to a parent that is gone.
+    SIGTERM raises Stopped here, so the workers are stopped before they could write to a parent that is gone.
     """
     with _sigterm_stops():
-        if workers == 1:
-            runner = _Runner(setup, agent)
-            try:
-                for objects, scene in todo:
-                    record(runner.run(objects, scene))
-            finally:
-                runner.close()
-            return
-        with environment(**SINGLE_THREADED):
-            pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(setup,))
+        here = _Runner(setup, agent) if backend.kind == "local" and workers == 1 else None
         try:
-            for result in pool.imap_unordered(_work, todo):
-                record(result)
-        except BaseException:  # an error, Ctrl-C, SIGTERM: stop now, keeping what is recorded
-            pool.terminate()
-            raise
-        else:
-            pool.close()
+            play(todo, workers, partial(_worker_runner, setup), record, backend, here=here)
         finally:
-            pool.join()
+            if here is not None:
+                here.close()
 
 
 @contextmanager
@@ -342,15 +321,16 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
              workers: int | None = None, out: Path = Path("runs/eval"), progress: bool = True,
              image_size: tuple[int, int] = (640, 480), allow_mixed: bool = False, objects_dir: str | Path | None = None,
              notify: Callable[[str], None] = lambda message: print(f"note: {message}", file=sys.stderr),
-             on_episode: Callable[[Row], None] | None = None) -> pd.DataFrame:
+             on_episode: Callable[[Row], None] | None = None, backend: Backend = LOCAL) -> pd.DataFrame:
     """Play scenes 0..scenes-1 at each object count, skipping episodes already in `out/episodes.csv`.
 
-    `workers` defaults to the cores available; `objects_dir` replaces the built-in catalogue. Records of
+    `workers` defaults to the cores available (with a Ray cluster: its CPUs); `backend` says where they run
+    (`agents.runners.backends`; the rows do not depend on it). `objects_dir` replaces the built-in catalogue. Records of
     `out` made by another commit or configuration are refused unless `allow_mixed`. A torn last line (a run
     stopped while writing it) is dropped before anything is appended, and `notify` is told. `on_episode(row)`
     is called after each episode is recorded (for a caller's own progress display). Returns the sweep's
     `summary`. Raises UnknownAgentError, RecordsError (a damaged or foreign records file; nothing is
-    written), EvaluationError, or what the agent's constructor raises for bad options.
+    written), EvaluationError, BackendError, or what the agent's constructor raises for bad options.
     """
     check_name(agent_name)
     if not objects or scenes < 1 or (workers is not None and workers < 1):
@@ -382,8 +362,8 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
                 if line is not None:
                     notify(f"dropped the torn last line {line} of {path} (a run stopped while writing it)")
             drop_unrecorded_steps(steps_path, done)  # validates steps.csv too
-            _sweep(todo, remaining, min(workers or len(os.sched_getaffinity(0)), remaining), setup, agent, out, progress,
-                   on_episode)
+            with session(backend, workers) as cores:
+                _sweep(todo, remaining, min(workers or cores, remaining), setup, agent, out, progress, on_episode, backend)
     return summary(load_episodes(episodes_path, skip_torn=True), agent_name, objects, scenes, suite_seed)
 
 
@@ -409,13 +389,14 @@ def _check_same_code(episodes: pd.DataFrame, setup: _Setup) -> None:
 
 
 def _sweep(todo: Iterable[tuple[int, int]], total: int, workers: int, setup: _Setup, agent: Any, out: Path,
-           progress: bool, on_episode: Callable[[Row], None] | None = None) -> None:
+           progress: bool, on_episode: Callable[[Row], None] | None = None, backend: Backend = LOCAL) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, console=Console(stderr=True), disable=not progress) as bar:
-        task = bar.add_task(f"{setup.agent_name} ({workers} worker{'s' if workers > 1 else ''})", total=total)
+        where = " on Ray" if backend.kind == "ray" else ""
+        task = bar.add_task(f"{setup.agent_name} ({workers} worker{'s' if workers > 1 else ''}{where})", total=total)
 
         def record(result: tuple[Row, list[Row]]) -> None:
             episode, steps = result
@@ -426,7 +407,7 @@ def _sweep(todo: Iterable[tuple[int, int]], total: int, workers: int, setup: _Se
             if on_episode is not None:
                 on_episode(episode)
 
-        _play(todo, workers, setup, agent, record)
+        _play(todo, workers, setup, agent, record, backend)
 
 
 def summary(episodes: pd.DataFrame, agent_name: str, objects: Sequence[int], scenes: int,
