@@ -12,8 +12,12 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from reports.loading import Results, load_results
+
+if TYPE_CHECKING:
+    from agents.runners.backends import Backend
 
 TEST_SUITE_SEED = 0
 """The suite kept for final figures (issue 15: choose on validation suites, report on this one)."""
@@ -79,21 +83,28 @@ def episode_weight(objects: int) -> int:
 
 
 def run(jobs: Sequence[Job], records: Path, workers: int | None,
-        on_start: Callable[[Job, int], None] | None = None, on_episode: Callable[[dict], None] | None = None) -> None:
+        on_start: Callable[[Job, int], None] | None = None, on_episode: Callable[[dict], None] | None = None,
+        backend: Backend | None = None) -> None:
     """Evaluate every job into `records` (skipping recorded episodes); `on_start(job, pending)` before each.
 
-    `workers` (default: the cores) play the larger jobs; jobs of at most SMALL_JOB episodes use one.
+    `workers` (default: the cores, or the Ray cluster's CPUs) play the larger jobs; locally, jobs of at
+    most SMALL_JOB episodes use one, in this process. On Ray every job is played on the cluster, over
+    one connection (a local instance is started once for the whole run).
     """
+    from agents.runners.backends import LOCAL, session
     from agents.runners.evaluation import evaluate
 
-    for job in jobs:
-        pending = len(pending_keys([job], records))
-        if on_start is not None:
-            on_start(job, pending)
-        if pending:
-            evaluate(job.agent, {}, objects=job.objects, scenes=job.scenes, suite_seed=job.suite_seed,
-                     workers=1 if pending <= SMALL_JOB else workers, out=records, progress=False,
-                     on_episode=on_episode)
+    backend = backend or LOCAL
+    with session(backend, workers):
+        for job in jobs:
+            pending = len(pending_keys([job], records))
+            if on_start is not None:
+                on_start(job, pending)
+            if pending:
+                small = pending <= SMALL_JOB and backend.kind == "local"
+                evaluate(job.agent, {}, objects=job.objects, scenes=job.scenes, suite_seed=job.suite_seed,
+                         workers=1 if small else workers, out=records, progress=False, on_episode=on_episode,
+                         backend=backend)
 
 
 def planned_results(records: Path, jobs: Sequence[Job]) -> Results:

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 import typer
 
 from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
-from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, writable_dir
+from xpgrl_cli.options import AddressOption, BackendOption, ObjectsDirOption, checked_backend, checked_objects_dir, writable_dir
 
 THRESHOLD_AGENTS = ("fixed-threshold",)
 """Agents whose constant thresholds --tau1/--tau2/--tau2-unseen and grasp scorer --scorer set."""
@@ -112,8 +112,10 @@ def eval_command(
     preset: Annotated[str | None, typer.Option(
         help="A scene preset of the paper's real-world study (paper-scene-1 .. paper-scene-4) instead of a "
              "seeded suite: 9 objects, repeats 0..4, recorded under the preset's reserved suite seed.")] = None,
-    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available).",
-                                                min=1)] = None,
+    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
+                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    backend: BackendOption = "local",
+    address: AddressOption = None,
     out: Annotated[Path, typer.Option(help="Folder of episodes.csv and steps.csv (appended to).")] = Path("runs/eval"),
     tau1: Tau1Option = None,
     tau2: Tau2Option = None,
@@ -132,6 +134,7 @@ def eval_command(
     --preset paper-scene-K plays that preset's repeats; its rows have objects 9 and the preset's suite seed.
     An OUT whose records of this agent and suite seed used other weights or options (--tau1, --tau2, ...) is refused,
     and so is one whose records came from another commit or configuration, unless --allow-mixed.
+    --backend ray plays the episodes as Ray tasks (a local instance, or the cluster at --address): the same rows.
     """
     counts = parse_counts(objects)
     if preset is not None:
@@ -141,16 +144,19 @@ def eval_command(
     options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, scorer, untrained)
     writable_dir(out)
     checked_objects_dir(objects_dir)
+    where = checked_backend(backend, address)
     from rich.console import Console
     from rich.table import Table
 
+    from agents.runners.backends import BackendError
     from agents.runners.evaluation import EvaluationError, Stopped, evaluate
     from reports.records import RecordsError, load_episodes
 
     try:
         table = evaluate(agent, options, objects=counts, scenes=scenes, suite_seed=suite_seed, workers=workers,
-                         out=out, progress=progress, image_size=size, allow_mixed=allow_mixed, objects_dir=objects_dir)
-    except (RecordsError, EvaluationError) as error:
+                         out=out, progress=progress, image_size=size, allow_mixed=allow_mixed, objects_dir=objects_dir,
+                         backend=where)
+    except (RecordsError, EvaluationError, BackendError) as error:
         raise typer.BadParameter(str(error)) from None
     except Stopped:
         typer.echo(f"stopped by SIGTERM; the finished episodes are in {out}: run the same command to resume", err=True)

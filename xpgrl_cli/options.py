@@ -2,19 +2,45 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from agents.runners.backends import Backend
 
 ObjectsDirOption = Annotated[Path | None, typer.Option(
     help="Your own objects instead of the built-in catalogue: a folder of .obj/.stl/.urdf files, or of one folder "
          "per object holding its model.urdf and meshes (the PyBullet YCB packs).")]
+
+BackendOption = Annotated[str, typer.Option(
+    help="Where episodes run: local (this machine's processes) or ray (actors on a Ray cluster, "
+         "`pip install -e .[ray]`; a local Ray instance unless --address).")]
+AddressOption = Annotated[str | None, typer.Option(
+    help="With --backend ray: the cluster's head as HOST:PORT (see `ray start --head`); default: a local instance.")]
+
+
+def checked_backend(kind: str, address: str | None) -> Backend:
+    """The `Backend` of --backend/--address; one-line errors for a bad name, a stray address or Ray missing.
+
+    Ray's presence is checked without importing it (that is slow and happens when the sweep starts).
+    """
+    from agents.runners.backends import RAY_MISSING, Backend, BackendError
+
+    try:
+        backend = Backend(kind, address)
+    except BackendError as error:
+        raise typer.BadParameter(str(error)) from None
+    if backend.kind == "ray" and importlib.util.find_spec("ray") is None:
+        raise typer.BadParameter(RAY_MISSING)
+    return backend
 
 
 def checked_objects_dir(path: Path | None) -> Path | None:

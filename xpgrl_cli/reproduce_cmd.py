@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import writable_dir
+from xpgrl_cli.options import AddressOption, BackendOption, checked_backend, writable_dir
 
 DEFAULT_SCENES = 10
 """Mirrors `reports.reproduce.DEFAULT_SCENES` (that module is imported only when the command runs)."""
@@ -21,19 +21,25 @@ def reproduce(
                                         min=1)] = DEFAULT_SCENES,
     objects: Annotated[str, typer.Option(help="Comma-separated object counts of Tables I and II.")] = "5,10,15,20",
     out: Annotated[Path, typer.Option(help="Folder of records/ (resumable) and report/.")] = Path("runs/reproduce"),
-    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available).", min=1)] = None,
+    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
+                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    backend: BackendOption = "local",
+    address: AddressOption = None,
     presets: Annotated[bool, typer.Option(help="Also play the four scene presets (5 repeats each).")] = True,
 ) -> None:
     """Evaluate every ready agent on the paper's suites and presets, then write the report.
 
     Test suite seed 0 at the --objects counts, 3-5 objects for mpgnet and xpgrl (short-horizon table), and the
     four scene presets; episodes already in OUT/records are not replayed. The report goes to OUT/report/report.md.
+    --backend ray plays every job as Ray tasks (a local instance, or the cluster at --address).
     """
     counts = parse_counts(objects)
     writable_dir(out)
+    where = checked_backend(backend, address)
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+    from agents.runners.backends import BackendError
     from agents.runners.evaluation import EvaluationError
     from reports import reproduce as plan_module
     from reports.records import RecordsError
@@ -60,12 +66,12 @@ def reproduce(
                 bar.update(task, advance=plan_module.episode_weight(int(row["objects"])),
                            episodes=f"{done['episodes']}/{done['total']} episodes")
 
-            plan_module.run(jobs, records, workers, started, finished)
+            plan_module.run(jobs, records, workers, started, finished, where)
             bar.update(task, completed=total, description="done")
         wall = time.perf_counter() - start
         results = plan_module.planned_results(records, jobs)
         path = write_report(results, out / plan_module.REPORT,
                             plan_module.notes(scenes, missing, wall, len(pending), float(results.episodes.wall_time_s.sum())))
-    except (RecordsError, ReportError, EvaluationError) as error:
+    except (RecordsError, ReportError, EvaluationError, BackendError) as error:
         raise typer.BadParameter(str(error)) from None
     typer.echo(f"evaluated in {wall / 60:.1f} min; report in {path}")

@@ -94,14 +94,14 @@ def session(backend: Backend, workers: int | None = None) -> Iterator[int]:
         yield cores
         return
     ray = _import_ray()
+    if backend.address is not None:
+        _check_reachable(backend.address)
     started = not ray.is_initialized()
     if started:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # nothing leaves the machine
         settings: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
         if backend.address is None:
             settings.update(num_cpus=workers or cores, object_store_memory=RAY_OBJECT_STORE_BYTES)
-        else:
-            _check_reachable(backend.address)
         try:
             ray.init(address=backend.address, **settings)
         except (ConnectionError, RuntimeError, ValueError) as error:

@@ -355,15 +355,16 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     remaining = len(objects) * scenes - sum(a == agent_name and seed == suite_seed and n in objects and s < scenes
                                             for a, n, s, seed in done)
     if remaining:
-        out.mkdir(parents=True, exist_ok=True)
-        with _exclusive(out):
-            for path, columns in ((episodes_path, EPISODE_COLUMNS), (steps_path, STEP_COLUMNS)):
-                line = drop_torn_line(path, columns)
-                if line is not None:
-                    notify(f"dropped the torn last line {line} of {path} (a run stopped while writing it)")
-            drop_unrecorded_steps(steps_path, done)  # validates steps.csv too
-            with session(backend, workers) as cores:
-                _sweep(todo, remaining, min(workers or cores, remaining), setup, agent, out, progress, on_episode, backend)
+        with session(backend, workers) as cores:  # first: a cluster that cannot be reached leaves `out` as it was
+            out.mkdir(parents=True, exist_ok=True)
+            with _exclusive(out):
+                for path, columns in ((episodes_path, EPISODE_COLUMNS), (steps_path, STEP_COLUMNS)):
+                    line = drop_torn_line(path, columns)
+                    if line is not None:
+                        notify(f"dropped the torn last line {line} of {path} (a run stopped while writing it)")
+                drop_unrecorded_steps(steps_path, done)  # validates steps.csv too
+                _sweep(todo, remaining, min(workers or cores, remaining), setup, agent, out, progress, on_episode,
+                       backend)
     return summary(load_episodes(episodes_path, skip_torn=True), agent_name, objects, scenes, suite_seed)
 
 
