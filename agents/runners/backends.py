@@ -17,6 +17,7 @@ import os
 import signal
 import socket
 import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -210,17 +211,48 @@ def _play_ray(todo: Iterable[tuple[Any, ...]], workers: int, factory: Callable[[
             running[actor.run.remote(item)] = actor
 
     try:
-        for actor in actors:
-            feed(actor)
-        while running:
-            finished, _ = ray.wait(list(running), num_returns=1, timeout=RAY_POLL_S)
-            for ref in finished:
-                actor = running.pop(ref)
-                record(_result(ray, ref))
+        with _signals_deferred() as deliver:
+            for actor in actors:
                 feed(actor)
+            while running:
+                finished, _ = ray.wait(list(running), num_returns=1, timeout=RAY_POLL_S)
+                deliver()
+                for ref in finished:
+                    actor = running.pop(ref)
+                    record(_result(ray, ref))
+                    feed(actor)
     finally:  # done, an error, Ctrl-C or SIGTERM: the actors go now (killing one drops its running item)
         for actor in actors:
             ray.kill(actor, no_restart=True)
+
+
+@contextmanager
+def _signals_deferred() -> Iterator[Callable[[], None]]:
+    """Hold SIGTERM and SIGINT back while Ray's C++ code waits; `deliver()` raises them again, in Python code.
+
+    A handler that raises inside `ray.wait` (the caller's Stopped, Ctrl-C's KeyboardInterrupt) comes out of
+    Ray as a SystemError with a traceback, so the caller's handlers must run outside Ray's calls.
+    """
+    if threading.current_thread() is not threading.main_thread():  # only the main thread gets signals
+        yield lambda: None
+        return
+    caught: list[int] = []
+    previous = {number: signal.signal(number, lambda number, frame: caught.append(number))
+                for number in (signal.SIGTERM, signal.SIGINT)}
+
+    def restore() -> None:
+        for number, handler in previous.items():
+            signal.signal(number, signal.SIG_DFL if handler is None else handler)
+
+    def deliver() -> None:
+        if caught:
+            restore()
+            signal.raise_signal(caught[0])
+
+    try:
+        yield deliver
+    finally:
+        restore()
 
 
 def _result(ray: Any, ref: Any) -> Any:
