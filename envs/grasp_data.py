@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -53,35 +54,75 @@ def shard_name(num_objects: int, scene: int) -> str:
     return f"n{num_objects:02d}_s{scene:05d}.npz"
 
 
+class _SceneCollector:
+    """One world and detector playing scenes of a suite, each scene's attempts from its own seed alone.
+
+    Private: `agents.runners.provenance.config_hash` covers every public name of `envs`, so a public one
+    would change the hash of every record.
+    """
+
+    def __init__(self, suite_seed: int, plan: CollectionPlan, catalogue: dict[str, ObjectSpec] | None) -> None:
+        self.suite_seed, self.plan = suite_seed, plan
+        self.catalogue = catalogue or builtin_catalogue()
+        self.detector = GraspDetector()
+        self.world = World()
+
+    def run(self, n: int, scene: int) -> tuple[int, int, list[dict]]:
+        """(n, scene, the scene's attempts)."""
+        return n, scene, list(_scene_attempts(self.world, self.catalogue, self.detector, n, scene, self.suite_seed,
+                                              self.plan))
+
+    def close(self) -> None:
+        self.world.close()
+
+
+Scenes = Iterator[tuple[int, int]]
+Play = Callable[[Scenes, Callable[[], _SceneCollector], Callable[[tuple[int, int, list[dict]]], None]], None]
+"""Runs `factory().run(n, scene)` for each scene and hands every result to `record` as it finishes
+(`agents.runners.backends.play` with its workers and backend bound)."""
+
+
+def _in_process(todo: Scenes, factory: Callable[[], _SceneCollector],
+                record: Callable[[tuple[int, int, list[dict]]], None]) -> None:
+    collector = factory()
+    try:
+        for n, scene in todo:
+            record(collector.run(n, scene))
+    finally:
+        collector.close()
+
+
 def collect(out: Path, scenes: int, counts: tuple[int, ...] = GRASP_DATA_COUNTS,
             suite_seed: int = GRASP_DATA_SUITE_SEED, plan: CollectionPlan = CollectionPlan(),
             catalogue: dict[str, ObjectSpec] | None = None,
-            on_scene: Callable[[int], None] | None = None) -> int:
+            on_scene: Callable[[int], None] | None = None, play: Play = _in_process) -> int:
     """Write one shard per (count, scene) missing under `out/shards`; returns the attempts written.
 
-    `on_scene(attempts)` is called after every scene, recorded or skipped (for progress bars).
+    `play` says where scenes are played (default: in this process); shards are written here as they
+    finish, so the worker count and order do not change them. `on_scene(attempts)` is called after
+    every scene, recorded or skipped (for progress bars).
     """
     shards = out / "shards"
     shards.mkdir(parents=True, exist_ok=True)
-    catalogue = catalogue or builtin_catalogue()
-    detector = GraspDetector()
-    world = World()
     written = 0
-    try:
+
+    def missing() -> Scenes:
         for scene in range(scenes):
             for n in counts:
-                path = shards / shard_name(n, scene)
-                if path.exists():
-                    if on_scene:
-                        on_scene(0)
-                    continue
-                rows = list(_scene_attempts(world, catalogue, detector, n, scene, suite_seed, plan))
-                _write_shard(path, rows, n, scene, suite_seed)
-                written += len(rows)
-                if on_scene:
-                    on_scene(len(rows))
-    finally:
-        world.close()
+                if not (shards / shard_name(n, scene)).exists():
+                    yield n, scene
+                elif on_scene:
+                    on_scene(0)
+
+    def record(result: tuple[int, int, list[dict]]) -> None:
+        nonlocal written
+        n, scene, rows = result
+        _write_shard(shards / shard_name(n, scene), rows, n, scene, suite_seed)
+        written += len(rows)
+        if on_scene:
+            on_scene(len(rows))
+
+    play(missing(), partial(_SceneCollector, suite_seed, plan, catalogue), record)
     return written
 
 

@@ -113,3 +113,38 @@ def test_sigterm_stops_a_ray_sweep_cleanly_and_it_resumes(tmp_path):
     assert 1 <= len(before) < 8
     evaluate("random", {}, objects=(3,), scenes=8, workers=1, out=out, progress=False, image_size=SMALL)
     check_consistent(load_episodes(episodes), load_steps(out / "steps.csv"))
+
+
+
+@needs_ray
+def test_ray_grasp_data_shards_equal_the_local_ones(tmp_path, ray_instance):
+    import numpy as np
+
+    from agents.runners.backends import play
+    from envs.grasp_data import CollectionPlan, collect
+
+    small = CollectionPlan(states=1, per_state=3)
+    local = collect(tmp_path / "local", 2, (3,), plan=small)
+    seen = []
+    on_ray = collect(tmp_path / "ray", 2, (3,), plan=small, on_scene=seen.append,
+                     play=lambda todo, factory, record: play(todo, 2, factory, record, RAY))
+    assert local == on_ray == sum(seen) > 0 and len(seen) == 2
+    for name in ("n03_s00000.npz", "n03_s00001.npz"):
+        with np.load(tmp_path / "local" / "shards" / name) as mine, np.load(tmp_path / "ray" / "shards" / name) as theirs:
+            assert mine.files == theirs.files
+            for key in mine.files:
+                np.testing.assert_array_equal(mine[key], theirs[key], err_msg=f"{name}: {key}")
+
+
+@needs_ray
+def test_reproduce_on_ray_records_and_reports(tmp_path, monkeypatch, capsys, ray_instance):
+    from reports import reproduce
+
+    monkeypatch.setattr(reproduce, "ready_agents", lambda: (["random"], []))
+    argv = ["reproduce", "--scenes", "2", "--objects", "3", "--no-presets", "--workers", "2", "--backend", "ray",
+            "--out", str(tmp_path)]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 0, err
+    episodes = load_episodes(tmp_path / "records" / "episodes.csv")
+    assert sorted(zip(episodes.objects, episodes.scene)) == [(3, 0), (3, 1)]
+    assert "| Random |" in (tmp_path / "report" / "report.md").read_text()

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import writable_dir
+from xpgrl_cli.options import AddressOption, BackendOption, checked_backend, writable_dir
 
 app = typer.Typer(no_args_is_help=True, help="Learned grasp scorer: collect simulated grasp outcomes, fit the model.")
 
@@ -19,20 +19,34 @@ def collect(
                                         min=1, max=100_000)] = 200,
     objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = "3,5,10,15,20",
     out: Annotated[Path, typer.Option(help="Data folder (shards/ inside).")] = Path("runs/grasp-data"),
+    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
+                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    backend: BackendOption = "local",
+    address: AddressOption = None,
 ) -> None:
-    """Execute detector candidates in episode-like states of the training suite; one shard per scene."""
+    """Execute detector candidates in episode-like states of the training suite; one shard per scene.
+
+    Scenes are played on --workers processes (or Ray actors with --backend ray); the shards do not depend on them.
+    """
     counts = tuple(parse_counts(objects))
     writable_dir(out)
+    where = checked_backend(backend, address)
     from rich.progress import Progress
 
+    from agents.runners.backends import BackendError, play, session
     from envs.grasp_data import GRASP_DATA_SUITE_SEED
     from envs.grasp_data import collect as run_collection
 
     total = scenes * len(counts)
-    with Progress() as progress:
-        task = progress.add_task("grasp-data scenes", total=total)
-        attempts = run_collection(out, scenes, counts, GRASP_DATA_SUITE_SEED,
-                                  on_scene=lambda _: progress.advance(task))
+    try:
+        with session(where, workers) as cores, Progress() as progress:
+            task = progress.add_task("grasp-data scenes", total=total)
+            attempts = run_collection(out, scenes, counts, GRASP_DATA_SUITE_SEED,
+                                      on_scene=lambda _: progress.advance(task),
+                                      play=lambda todo, factory, record: play(todo, workers or cores, factory, record,
+                                                                              where))
+    except BackendError as error:
+        raise typer.BadParameter(str(error)) from None
     typer.echo(f"wrote {attempts} attempts to {out / 'shards'} ({total} scenes of suite {GRASP_DATA_SUITE_SEED})")
 
 
