@@ -55,11 +55,7 @@ def shard_name(num_objects: int, scene: int) -> str:
 
 
 class _SceneCollector:
-    """One world and detector playing scenes of a suite, each scene's attempts from its own seed alone.
-
-    Private: `agents.runners.provenance.config_hash` covers every public name of `envs`, so a public one
-    would change the hash of every record.
-    """
+    """One world and detector playing scenes of a suite, each scene's attempts from its own seed alone."""
 
     def __init__(self, suite_seed: int, plan: CollectionPlan, catalogue: dict[str, ObjectSpec] | None) -> None:
         self.suite_seed, self.plan = suite_seed, plan

@@ -148,3 +148,19 @@ def test_reproduce_on_ray_records_and_reports(tmp_path, monkeypatch, capsys, ray
     episodes = load_episodes(tmp_path / "records" / "episodes.csv")
     assert sorted(zip(episodes.objects, episodes.scene)) == [(3, 0), (3, 1)]
     assert "| Random |" in (tmp_path / "report" / "report.md").read_text()
+
+
+@needs_ray
+def test_ray_calibration_trials_equal_the_local_ones(ray_instance):
+    from agents.runners.backends import play
+    from envs.grasp_trials import take_trials
+    from perception.grasps import GraspDetector
+
+    propose = GraspDetector().detect
+    local = take_trials(5, propose, (3,), per_scene=2)
+    scenes = []
+    on_ray = take_trials(5, propose, (3,), per_scene=2, on_scene=scenes.append,
+                         play=lambda todo, factory, record: play(todo, 2, factory, record, RAY))
+    assert len(local) == 5 and on_ray == local  # in stream order, whichever actor finished first
+    assert [(t.num_objects, t.scene) for t in local] == sorted((t.num_objects, t.scene) for t in local)
+    assert sum(scenes) >= 5 and take_trials(3, propose, (3,), per_scene=2) == local[:3]

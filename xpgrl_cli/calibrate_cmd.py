@@ -9,7 +9,15 @@ from typing import Annotated
 import typer
 
 from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
-from xpgrl_cli.options import ObjectsDirOption, checked_objects_dir, staged_output, writable_dir
+from xpgrl_cli.options import (
+    AddressOption,
+    BackendOption,
+    ObjectsDirOption,
+    checked_backend,
+    checked_objects_dir,
+    staged_output,
+    writable_dir,
+)
 
 
 def calibrate(
@@ -19,17 +27,24 @@ def calibrate(
     suite_seed: Annotated[int | None, typer.Option(help="Scene suite (default: the calibration suite).", min=0)] = None,
     objects_dir: ObjectsDirOption = None,
     out: Annotated[Path, typer.Option(help="Folder for trials.csv, calibration.json, reliability.png.")] = Path("runs/calibration"),
+    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
+                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    backend: BackendOption = "local",
+    address: AddressOption = None,
 ) -> None:
-    """AUROC of grasp score vs simulated lift success, a reliability plot, and a refit of the score weights."""
+    """AUROC of grasp score vs simulated lift success, a reliability plot, and a refit of the score weights.
+
+    Scenes are played on --workers processes (or Ray actors with --backend ray); the trials do not depend on them.
+    """
     counts = tuple(parse_counts(objects))
     writable_dir(out)
     checked_objects_dir(objects_dir)
-    import itertools
-
+    where = checked_backend(backend, address)
     import pandas as pd
-    from rich.progress import track
+    from rich.progress import Progress
 
-    from envs.grasp_trials import CALIBRATION_SUITE_SEED, grasp_trials
+    from agents.runners.backends import BackendError, play, session
+    from envs.grasp_trials import CALIBRATION_SUITE_SEED, take_trials
     from envs.objects import load_objects_dir
     from perception.grasps import FEATURES, GraspDetector, ScoreModel
     from reports.calibration import auroc, brier, fit_logistic, plot_reliability, reliability
@@ -37,8 +52,15 @@ def calibrate(
     seed = CALIBRATION_SUITE_SEED if suite_seed is None else suite_seed
     detector = GraspDetector()
     catalogue = load_objects_dir(objects_dir) if objects_dir is not None else None
-    trials = list(track(itertools.islice(grasp_trials(detector.detect, counts, seed, per_scene, catalogue), attempts),
-                        total=attempts, description="grasp attempts"))
+    try:
+        with session(where, workers) as cores, Progress() as progress:
+            task = progress.add_task("grasp attempts", total=attempts)
+            trials = take_trials(attempts, detector.detect, counts, seed, per_scene, catalogue,
+                                 play=lambda todo, factory, record: play(todo, min(workers or cores, len(todo)), factory,
+                                                                         record, where),
+                                 on_scene=lambda tried: progress.advance(task, tried))
+    except BackendError as error:
+        raise typer.BadParameter(str(error)) from None
     frame = pd.DataFrame([{**{k: v for k, v in vars(t).items() if k != "features"}, **t.features} for t in trials])
     scores, labels = frame.score.to_numpy(), frame.lifted.to_numpy()
     # Refit the score weights on even scenes and judge them on odd ones (never the same scenes).
