@@ -21,7 +21,7 @@ ObjectsDirOption = Annotated[Path | None, typer.Option(
          "per object holding its model.urdf and meshes (the PyBullet YCB packs).")]
 
 BackendOption = Annotated[str, typer.Option(
-    help="Where episodes run: local (this machine's processes) or ray (actors on a Ray cluster, "
+    help="Where episodes (or scenes) run: local (this machine's processes) or ray (actors on a Ray cluster, "
          "`pip install -e .[ray]`; a local Ray instance unless --address).")]
 AddressOption = Annotated[str | None, typer.Option(
     help="With --backend ray: the cluster's head as HOST:PORT (see `ray start --head`); default: a local instance.")]

@@ -221,6 +221,7 @@ def _play_ray(todo: Iterable[tuple[Any, ...]], workers: int, factory: Callable[[
                     actor = running.pop(ref)
                     record(_result(ray, ref))
                     feed(actor)
+            deliver()  # one that came with the last result is not lost
     finally:  # done, an error, Ctrl-C or SIGTERM: the actors go now (killing one drops its running item)
         for actor in actors:
             ray.kill(actor, no_restart=True)

@@ -2,12 +2,12 @@
 
 `run_episode` plays one scene and returns its rows (`reports.records` schema). `evaluate` plays every
 (object count, scene) pair not yet in `out/episodes.csv` on K worker processes or Ray actors
-(`agents.runners.backends`), appending each
-episode's rows as it finishes, so an interrupted sweep resumes where it stopped.
+(`agents.runners.backends`), appending each episode's rows as it finishes, so an interrupted sweep
+resumes where it stopped.
 
 Rows are meant to depend only on (agent, options, objects, scene, suite_seed), not on the worker count,
-the backend or the finishing order (apart from `wall_time_s`): every worker builds its own agent and envs, and
-`begin_episode` gets a seed of the scene alone. The files are in finishing order; `reports.records`
+the backend or the finishing order (apart from `wall_time_s`): every worker builds its own agent and
+envs, and `begin_episode` gets a seed of the scene alone. The files are in finishing order; `reports.records`
 loads them sorted. (Known exception: a next-best-view pose can differ in its last bit between
 processes, since `perception.tsdf` averages target points in open3d's hash-map order.)
 """
@@ -325,8 +325,8 @@ def evaluate(agent_name: str, agent_options: Mapping[str, Any] | None = None,
     """Play scenes 0..scenes-1 at each object count, skipping episodes already in `out/episodes.csv`.
 
     `workers` defaults to the cores available (with a Ray cluster: its CPUs); `backend` says where they run
-    (`agents.runners.backends`; the rows do not depend on it). `objects_dir` replaces the built-in catalogue. Records of
-    `out` made by another commit or configuration are refused unless `allow_mixed`. A torn last line (a run
+    (`agents.runners.backends`; the rows do not depend on it). `objects_dir` replaces the built-in catalogue.
+    Records of `out` made by another commit or configuration are refused unless `allow_mixed`. A torn last line (a run
     stopped while writing it) is dropped before anything is appended, and `notify` is told. `on_episode(row)`
     is called after each episode is recorded (for a caller's own progress display). Returns the sweep's
     `summary`. Raises UnknownAgentError, RecordsError (a damaged or foreign records file; nothing is
