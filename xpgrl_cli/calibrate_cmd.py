@@ -13,6 +13,7 @@ from xpgrl_cli.options import (
     AddressOption,
     BackendOption,
     ObjectsDirOption,
+    WorkersOption,
     checked_backend,
     checked_objects_dir,
     staged_output,
@@ -27,8 +28,7 @@ def calibrate(
     suite_seed: Annotated[int | None, typer.Option(help="Scene suite (default: the calibration suite).", min=0)] = None,
     objects_dir: ObjectsDirOption = None,
     out: Annotated[Path, typer.Option(help="Folder for trials.csv, calibration.json, reliability.png.")] = Path("runs/calibration"),
-    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
-                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    workers: WorkersOption = None,
     backend: BackendOption = "local",
     address: AddressOption = None,
 ) -> None:

@@ -8,7 +8,15 @@ from typing import Annotated, Any
 import typer
 
 from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
-from xpgrl_cli.options import AddressOption, BackendOption, ObjectsDirOption, checked_backend, checked_objects_dir, writable_dir
+from xpgrl_cli.options import (
+    AddressOption,
+    BackendOption,
+    ObjectsDirOption,
+    WorkersOption,
+    checked_backend,
+    checked_objects_dir,
+    writable_dir,
+)
 
 THRESHOLD_AGENTS = ("fixed-threshold",)
 """Agents whose constant thresholds --tau1/--tau2/--tau2-unseen and grasp scorer --scorer set."""
@@ -112,8 +120,7 @@ def eval_command(
     preset: Annotated[str | None, typer.Option(
         help="A scene preset of the paper's real-world study (paper-scene-1 .. paper-scene-4) instead of a "
              "seeded suite: 9 objects, repeats 0..4, recorded under the preset's reserved suite seed.")] = None,
-    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
-                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    workers: WorkersOption = None,
     backend: BackendOption = "local",
     address: AddressOption = None,
     out: Annotated[Path, typer.Option(help="Folder of episodes.csv and steps.csv (appended to).")] = Path("runs/eval"),

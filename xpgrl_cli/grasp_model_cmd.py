@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import AddressOption, BackendOption, checked_backend, writable_dir
+from xpgrl_cli.options import AddressOption, BackendOption, WorkersOption, checked_backend, writable_dir
 
 app = typer.Typer(no_args_is_help=True, help="Learned grasp scorer: collect simulated grasp outcomes, fit the model.")
 
@@ -19,8 +19,7 @@ def collect(
                                         min=1, max=100_000)] = 200,
     objects: Annotated[str, typer.Option(help="Comma-separated object counts.")] = "3,5,10,15,20",
     out: Annotated[Path, typer.Option(help="Data folder (shards/ inside).")] = Path("runs/grasp-data"),
-    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
-                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    workers: WorkersOption = None,
     backend: BackendOption = "local",
     address: AddressOption = None,
 ) -> None:

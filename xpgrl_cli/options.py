@@ -20,6 +20,8 @@ ObjectsDirOption = Annotated[Path | None, typer.Option(
     help="Your own objects instead of the built-in catalogue: a folder of .obj/.stl/.urdf files, or of one folder "
          "per object holding its model.urdf and meshes (the PyBullet YCB packs).")]
 
+WorkersOption = Annotated[int | None, typer.Option(
+    help="Worker processes (default: the cores available; with --address: the cluster's CPUs).", min=1)]
 BackendOption = Annotated[str, typer.Option(
     help="Where episodes (or scenes) run: local (this machine's processes) or ray (actors on a Ray cluster, "
          "`pip install -e .[ray]`; a local Ray instance unless --address).")]

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from xpgrl_cli.bench_cmd import parse_counts
-from xpgrl_cli.options import AddressOption, BackendOption, checked_backend, writable_dir
+from xpgrl_cli.options import AddressOption, BackendOption, WorkersOption, checked_backend, writable_dir
 
 DEFAULT_SCENES = 10
 """Mirrors `reports.reproduce.DEFAULT_SCENES` (that module is imported only when the command runs)."""
@@ -21,8 +21,7 @@ def reproduce(
                                         min=1)] = DEFAULT_SCENES,
     objects: Annotated[str, typer.Option(help="Comma-separated object counts of Tables I and II.")] = "5,10,15,20",
     out: Annotated[Path, typer.Option(help="Folder of records/ (resumable) and report/.")] = Path("runs/reproduce"),
-    workers: Annotated[int | None, typer.Option(help="Worker processes (default: the cores available; with "
-                                                     "--address: the cluster's CPUs).", min=1)] = None,
+    workers: WorkersOption = None,
     backend: BackendOption = "local",
     address: AddressOption = None,
     presets: Annotated[bool, typer.Option(help="Also play the four scene presets (5 repeats each).")] = True,

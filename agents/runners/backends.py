@@ -72,9 +72,9 @@ def _import_ray() -> Any:
 
 
 def _check_reachable(address: str) -> None:
-    """A HOST:PORT nobody listens on is refused at once (ray.init would retry it for minutes)."""
-    host, _, port = address.rpartition(":")
-    if address == "auto" or "://" in address or not port.isdigit():
+    """A HOST:PORT (or ray://HOST:PORT) nobody listens on is refused at once (ray.init would retry it for minutes)."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if address == "auto" or not port.isdigit():
         return
     try:
         socket.create_connection((host or "127.0.0.1", int(port)), timeout=10).close()
