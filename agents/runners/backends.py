@@ -103,8 +103,8 @@ def session(backend: Backend, workers: int | None = None) -> Iterator[int]:
         settings: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
         if backend.address is None:
             settings.update(num_cpus=workers or cores, object_store_memory=RAY_OBJECT_STORE_BYTES)
-        try:
-            ray.init(address=backend.address, **settings)
+        try:  # "local": a new instance, even where `ray start` left a cluster that ray.init() would join
+            ray.init(address=backend.address or "local", **settings)
         except (ConnectionError, RuntimeError, ValueError) as error:
             raise BackendError(f"cannot start Ray{f' at {backend.address}' if backend.address else ''}: "
                                f"{str(error).splitlines()[0] if str(error) else type(error).__name__}") from None
