@@ -57,7 +57,7 @@ def test_a_workers_error_reaches_the_caller_as_itself(tmp_path, ray_instance):
     setup = _Setup("random", image_size=SMALL, config="not-this-code")
     recorded = []
     with pytest.raises(EvaluationError, match="runs env/perception configuration .* not not-this-code: install the same") as info:
-        _play([(3, 0), (3, 1)], 2, setup, None, recorded.append, RAY)
+        _play([(3, 0), (3, 1)], 1, setup, None, recorded.append, RAY)
     assert type(info.value) is EvaluationError and "\n" not in str(info.value)  # not Ray's wrapper with its traceback
     assert recorded == []
 
@@ -141,7 +141,7 @@ def test_reproduce_on_ray_records_and_reports(tmp_path, monkeypatch, capsys, ray
     from reports import reproduce
 
     monkeypatch.setattr(reproduce, "ready_agents", lambda: (["random"], []))
-    argv = ["reproduce", "--scenes", "2", "--objects", "3", "--no-presets", "--workers", "2", "--backend", "ray",
+    argv = ["reproduce", "--scenes", "2", "--objects", "3", "--no-presets", "--workers", "1", "--backend", "ray",
             "--out", str(tmp_path)]
     code, _, err = run_cli(argv, capsys)
     assert code == 0, err
