@@ -45,6 +45,7 @@ from reports.records import (
     append_rows,
     drop_torn_line,
     drop_unrecorded_steps,
+    lifted_nothing,
     load_episodes,
     recorded_keys,
 )
@@ -170,6 +171,7 @@ def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int,
     key = {"agent": agent.name, "objects": objects, "scene": scene, "suite_seed": suite_seed}
     counts = dict.fromkeys([*PRIMITIVE_COUNTS.values(), "infeasible"], 0)
     steps: list[Row] = []
+    failed_grasps = 0  # before the current decision: the context it was made in
     state, episode_start, done = None, np.ones((1,), dtype=bool), False
     while not done:
         with phase("policy"):
@@ -178,7 +180,8 @@ def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int,
         episode_start = np.zeros((1,), dtype=bool)
         motion = info["motion"]
         counts[PRIMITIVE_COUNTS[motion["primitive"]] if motion["feasible"] else "infeasible"] += 1
-        steps.append(key | _step_fields(len(steps) + 1, float(reward), motion, info.get("decision")))
+        steps.append(key | _step_fields(len(steps) + 1, float(reward), motion, info.get("decision"), failed_grasps))
+        failed_grasps += lifted_nothing(motion)
         if observer is not None:
             observer(info)
         done = terminated or truncated
@@ -191,7 +194,9 @@ def run_episode(agent: Any, env: Any, objects: int, scene: int, suite_seed: int,
     return episode, steps
 
 
-def _step_fields(step: int, reward: float, motion: dict[str, Any], decision: dict[str, Any] | None) -> Row:
+def _step_fields(step: int, reward: float, motion: dict[str, Any], decision: dict[str, Any] | None,
+                 failed_grasps: int) -> Row:
+    """One steps.csv row; `failed_grasps` counts the episode's earlier grasps and removals that lifted nothing."""
     decision = decision or {}
     return {
         "step": step, "action": motion["primitive"], "q_target": decision.get("q_target"),
@@ -202,6 +207,7 @@ def _step_fields(step: int, reward: float, motion: dict[str, Any], decision: dic
         "displaced": " ".join(map(str, motion["displaced"])),
         "pixel": decision.get("pixel", ""), "angle": decision.get("angle"), "q_grasp": decision.get("q_grasp"),
         "q_push": decision.get("q_push"), "q_move": decision.get("q_move"), "why": decision.get("why", ""),
+        "target_visible_px": decision.get("target_visible_px"), "failed_grasps": failed_grasps,
     }
 
 
