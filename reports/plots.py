@@ -48,12 +48,12 @@ def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
     for axis, column in ((relative, "relative_efficiency"), (absolute, "efficiency"), (at_limit, "efficiency_at_limit")):
         theirs = paper.groupby("agent", sort=False) if column in paper else []  # the paper has no efficiency at limit
         for agent, mine in theirs:
-            axis.plot(mine.objects, mine[column], linestyle=":", marker="o", alpha=PAPER_ALPHA, color=_colour(agent),
+            axis.plot(mine.objects, mine[column], linestyle=":", marker="o", alpha=PAPER_ALPHA, color=colour(agent),
                       label=f"paper: {display_name(agent)}")
         for label, mine in cells.groupby("method", sort=False):
             mine = mine.sort_values("objects")
             if mine[column].notna().any():
-                axis.plot(mine.objects, mine[column], marker="s", color=_colour(mine.agent.iloc[0]), label=label)
+                axis.plot(mine.objects, mine[column], marker="s", color=colour(mine.agent.iloc[0]), label=label)
         axis.set_xlabel("objects")
         axis.set_xticks(sorted(set(paper.objects) | set(cells.objects)))
         axis.grid(alpha=0.3)
@@ -66,7 +66,7 @@ def efficiency_figure(cells: pd.DataFrame, paper: pd.DataFrame) -> Figure:
     absolute.set_title("efficiency")
     at_limit.set_ylabel("efficiency, failures at the 10-motion limit")
     at_limit.set_title("efficiency at limit (ours only)")
-    _legend(figure, [absolute])
+    legend(figure, [absolute])
     return figure
 
 
@@ -90,7 +90,7 @@ def action_success_figure(steps: pd.DataFrame) -> Figure:
         chosen = feasible[feasible.action == primitive]
         for label, mine in chosen.groupby("method", sort=False):
             rate = mine.groupby("objects").action_succeeded.mean()
-            axis.plot(rate.index, rate.to_numpy(), marker="o", color=_colour(mine.agent.iloc[0]), label=label)
+            axis.plot(rate.index, rate.to_numpy(), marker="o", color=colour(mine.agent.iloc[0]), label=label)
         if chosen.empty:
             axis.text(0.5, 0.5, f"no {primitive} motions", ha="center", va="center", transform=axis.transAxes)
         axis.set_xticks(sorted(feasible.objects.unique()))
@@ -99,7 +99,7 @@ def action_success_figure(steps: pd.DataFrame) -> Figure:
         axis.set_ylim(-0.05, 1.05)
         axis.grid(alpha=0.3)
     axes[0].set_ylabel("share that succeeded")
-    _legend(figure, axes)
+    legend(figure, axes)
     return figure
 
 
@@ -120,15 +120,15 @@ def threshold_figure(steps: pd.DataFrame, episodes: pd.DataFrame) -> Figure:
             axis = axes[row, col]
             for label, mine in frame.groupby("method", sort=False):
                 quartiles = mine.groupby(x)[tau].quantile([0.25, 0.5, 0.75]).unstack()
-                colour = _colour(mine.agent.iloc[0])
-                axis.plot(quartiles.index, quartiles[0.5], marker="o", color=colour, label=label)
-                axis.fill_between(quartiles.index, quartiles[0.25], quartiles[0.75], color=colour, alpha=0.15)
+                shade = colour(mine.agent.iloc[0])
+                axis.plot(quartiles.index, quartiles[0.5], marker="o", color=shade, label=label)
+                axis.fill_between(quartiles.index, quartiles[0.25], quartiles[0.75], color=shade, alpha=0.15)
             if x == "objects":
                 axis.set_xticks(sorted(frame.objects.unique()))
             axis.set_xlabel(xlabel)
             axis.set_ylabel(tau)
             axis.grid(alpha=0.3)
-    _legend(figure, axes.ravel())
+    legend(figure, axes.ravel())
     return figure
 
 
@@ -159,7 +159,7 @@ def _stacked(frame: pd.DataFrame, column: str, categories: tuple[str, ...], ylab
     return figure
 
 
-def _legend(figure: Figure, axes) -> None:
+def legend(figure: Figure, axes) -> None:
     """One legend under the figure with each label once."""
     handles: dict[str, object] = {}
     for axis in axes:
@@ -171,5 +171,6 @@ def _legend(figure: Figure, axes) -> None:
     figure.tight_layout()
 
 
-def _colour(agent: str) -> str:
+def colour(agent: str) -> str:
+    """The plotting colour of an agent (one per registry name, a shared one for others)."""
     return COLOURS.get(agent, "#17becf")

@@ -129,7 +129,9 @@ def _write(results: Results, folder: Path, notes: Sequence[str]) -> None:
            "The paper's are real-robot trials, ours simulated: compare the pattern, not the numbers.", "",
            to_markdown(table), "Ours beside the paper's:", "", _versus_paper_presets(_in_table_order(pcells, table, "scene")), ""]
     provenance.append(_provenance("Scene presets", presets))
-    md += _decisions(folder, steps[steps.suite_seed.isin(set(suites.suite_seed))], suites)
+    seeded = steps[steps.suite_seed.isin(set(suites.suite_seed))]
+    md += _decisions(folder, seeded, suites)
+    md += _threshold_context(folder, seeded)
     frame = pd.concat(provenance, ignore_index=True)
     frame.to_csv(folder / "tables" / "provenance.csv", index=False)
     md += ["## Provenance", "", "Which code, weights and suites each table's rows came from "
@@ -258,6 +260,45 @@ def _decisions(folder: Path, steps: pd.DataFrame, episodes: pd.DataFrame) -> lis
     shares["succeeded"] = (100 * shares.succeeded).round(0).astype(int)
     md += ["Motions and the share that succeeded (%), per method and primitive, all counts and suites pooled per row:", "",
            _markdown_frame(shares), ""]
+    return md
+
+
+CONTEXT_FIGURES: dict[str, str] = {
+    "threshold_context": "tau1 and tau2 against object count, target pixels in view and failed grasps so far",
+    "threshold_scores": "Where the scores fall against the thresholds and the tuned constants",
+    "threshold_changes": "How often the thresholds changed the branch against the tuned constants",
+}
+"""The threshold-context figures (`reports.threshold_context`): file stem -> heading in report.md."""
+
+
+def _threshold_context(folder: Path, steps: pd.DataFrame) -> list[str]:
+    """What the threshold agents' thresholds depend on, and whether they decide anything the constants would not."""
+    from reports import threshold_context as tc
+
+    tau1, tau2 = tc.fixed_thresholds()
+    md = ["## What the thresholds depend on", "",
+          "Every decision of an agent with thresholds (seeded suites), in the context it was made in: the object count, "
+          "the target's pixels in the view it was made on (`target_visible_px`; 0 = unseen) and the episode's earlier "
+          "grasps and removals that lifted nothing (`failed_grasps`). \"Changed\" counts decisions where Algorithm 1 "
+          f"picks another branch with the agent's thresholds than with `fixed-threshold`'s tuned constants ({tau1} / "
+          f"{tau2}) on the same scores (No-NBV's fallback not applied). `tables/decision_context.csv` holds the rows "
+          "(`xpgrl demo` writes the same for one episode as `context.json`).", ""]
+    context = tc.decision_context(steps)
+    if context.empty:
+        return md + ["No decisions of an agent with thresholds: no threshold-context figures.", ""]
+    context.to_csv(folder / "tables" / "decision_context.csv", index=False)
+    tc.context_table(context).round(4).to_csv(folder / "tables" / "threshold_context.csv", index=False)
+    if context.failed_grasps.isna().all():
+        md += ["These records predate the context columns (`target_visible_px`, `failed_grasps`): only the object "
+               "count is shown.", ""]
+    figures = {"threshold_context": tc.context_figure, "threshold_scores": tc.score_figure,
+               "threshold_changes": tc.change_figure}
+    for name, draw in figures.items():
+        plots.save(draw(context), folder / "figures" / name)
+        md += [f"### {CONTEXT_FIGURES[name]}", "", f"![{name}](figures/{name}.png)", ""]
+    changed = tc.changes(context).assign(changed_share=lambda frame: (100 * frame.changed_share).round(1))
+    md += ["Decisions whose branch the thresholds changed against the constants (%, and constants -> agent):", "",
+           _markdown_frame(changed.rename(columns={"changed_share": "changed %"})), ""]
     return md
 
 

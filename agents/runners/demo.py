@@ -1,8 +1,11 @@
 """A demo of one episode: why the agent did what it did, step by step, as a GIF, PNGs and JSON.
 
 Each step's picture puts the eye-in-hand image the decision was made on (target outlined) beside the
-overview camera after the motion, over the step's explanation: the branch of Algorithm 1 that fired,
-Q_target against tau1, Q_occlude against tau2, the object acted on and the outcome. For the
+overview camera after the motion, over the step's explanation: the branch of Algorithm 1 that fired
+(with the context it fired in: the target's pixels in view, the grasps that failed before), Q_target
+against tau1, Q_occlude against tau2, the object acted on and the outcome. Agents with thresholds
+also get `context.json` and `context.png`: the episode's decisions as the report's threshold-context
+figures count them (`reports.threshold_context`). For the
 pixel-wise baselines a third panel shows each branch's Q-map with the chosen cell and angle, and the
 text says why that branch was chosen. The first
 picture is the initial view, the last one the episode's result.
@@ -161,7 +164,7 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
         f"{target}, {100 * episode['target_visible_fraction']:.0f}% visible (outlined in yellow)"], extra=blank)]
     explained = []
     for k, step in enumerate(steps, start=1):
-        header = f"step {k}/{max_motions}: {step['branch'] or step['action']}"
+        header = f"step {k}/{max_motions}: {step['branch'] or step['action']}" + _context_words(step)
         why = reasons[k - 1] if k <= len(reasons) else ""
         lines = explain(step, names, why)
         explained.append(step | {"acted_on_name": names.get(step["acted_on"]), "acted_on_reason": why,
@@ -186,4 +189,29 @@ def record_demo(agent_name: str, agent_options: dict[str, Any], objects: int, sc
     record = {"episode": episode, "objects": [{"id": i, "name": n} for i, n in sorted(names.items())],
               "steps": explained}
     (out / "demo.json").write_text(json.dumps(record, indent=2))
+    _write_context(steps, out)
     return record
+
+
+def _context_words(step: Row) -> str:
+    """The decision's context for a step header: the target's pixels in view, the failed grasps before it."""
+    seen = step.get("target_visible_px")
+    failed = step["failed_grasps"]
+    return ("" if seen is None else f" | target {seen} px in view") + f", {failed} failed grasp{'s' * (failed != 1)} before"
+
+
+def _write_context(steps: list[Row], out: Path) -> None:
+    """`context.json` and `context.png`: the episode's decisions in the report's threshold-context terms.
+
+    Written only for agents with thresholds (`reports.threshold_context.decision_context` keeps their rows).
+    """
+    import pandas as pd
+
+    from reports.plots import save
+    from reports.threshold_context import context_records, decision_context, episode_figure
+
+    context = decision_context(pd.DataFrame(steps))
+    if context.empty:
+        return
+    (out / "context.json").write_text(json.dumps(context_records(context), indent=2))
+    save(episode_figure(context), out / "context")

@@ -1,0 +1,259 @@
+"""What the threshold policies learned: tau1 and tau2 against the context each decision was made in.
+
+The context is what `steps.csv` records with every decision: the object count, how much of the target
+the view showed (`target_visible_px`, 0 = unseen) and how many grasps and removals of the episode had
+already lifted nothing (`failed_grasps`). `decision_context` turns step rows (a records frame, or the
+rows of one demo episode) into one row per threshold decision with those binned, and what Algorithm 1
+would have picked on the same scores with `fixed-threshold`'s tuned constants; every figure, table and
+the demo's `context.json` are made from its output, so report and demo show the same data.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+from functools import cache
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from reports.plots import colour, legend  # noqa: E402
+
+VISIBILITY_EDGES: tuple[int, ...] = (1, 1000, 3000, 6000)
+"""Lower edges (pixels of the target in the decision's view, at the default 640x480) of the bins after "unseen"."""
+VISIBILITY_LABELS: tuple[str, ...] = ("unseen", "1-999", "1k-3k", "3k-6k", ">=6k")
+FAILURE_LABELS: tuple[str, ...] = ("0", "1", "2", "3+")
+DIMENSIONS: dict[str, str] = {"objects": "objects", "visibility": "target pixels in the decision's view",
+                              "failures": "grasps and removals that lifted nothing so far"}
+"""Context column -> axis label, in the order the figures show them."""
+CONTEXT_COLUMNS: tuple[str, ...] = (
+    "method", "agent", "objects", "scene", "suite_seed", "step", "target_visible_px", "visibility", "failed_grasps",
+    "failures", "q_target", "q_occlude", "tau1", "tau2", "branch", "rule_branch", "fixed_branch", "changed",
+)
+
+
+@cache
+def fixed_thresholds() -> tuple[float, float]:
+    """`fixed-threshold`'s default (tau1, tau2): the grid search's winner, read from its constructor."""
+    from agents.thresholds.references import FixedThresholdAgent
+
+    parameters = inspect.signature(FixedThresholdAgent).parameters
+    return float(parameters["tau1"].default), float(parameters["tau2"].default)
+
+
+def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
+    """One row per decision with thresholds (CONTEXT_COLUMNS), the context binned.
+
+    `rule_branch` is Algorithm 1 on the decision's scores and thresholds, `fixed_branch` the same with
+    `fixed_thresholds()`, `changed` whether they differ (No-NBV's fallback, which may make both land on
+    the same primitive, is not applied). Columns an older steps.csv lacks become empty and their bins
+    NaN; `method` defaults to the agent.
+    """
+    from agents.thresholds.priority import choose_branch
+
+    frame = steps.copy()
+    for column in ("target_visible_px", "failed_grasps"):
+        frame[column] = pd.to_numeric(frame[column], errors="coerce") if column in frame else np.nan
+    if "method" not in frame:
+        frame["method"] = frame.agent
+    frame = frame.dropna(subset=["tau1", "tau2", "q_target", "q_occlude"]).reset_index(drop=True)
+    pixels, failed = frame.target_visible_px.astype(float), frame.failed_grasps.astype(float)
+    frame["visibility"] = pd.Categorical.from_codes(
+        np.where(pixels.isna(), -1, np.searchsorted(VISIBILITY_EDGES, pixels.fillna(0), side="right")),
+        VISIBILITY_LABELS, ordered=True)
+    frame["failures"] = pd.Categorical.from_codes(
+        np.where(failed.isna(), -1, np.minimum(failed.fillna(0), len(FAILURE_LABELS) - 1)).astype(int),
+        FAILURE_LABELS, ordered=True)
+    tau1, tau2 = fixed_thresholds()
+    rows = frame[["q_target", "q_occlude", "tau1", "tau2"]].itertuples(index=False)
+    frame["rule_branch"] = [choose_branch(q1, q2, t1, t2).value for q1, q2, t1, t2 in rows]
+    frame["fixed_branch"] = [choose_branch(q1, q2, tau1, tau2).value for q1, q2 in zip(frame.q_target, frame.q_occlude)]
+    frame["changed"] = frame.rule_branch != frame.fixed_branch
+    if "branch" not in frame:
+        frame["branch"] = ""
+    return frame[list(CONTEXT_COLUMNS)]
+
+
+def context_records(context: pd.DataFrame) -> list[dict]:
+    """`decision_context` rows as JSON-ready dicts (bins as their labels, missing values as None)."""
+    return json.loads(context.to_json(orient="records"))
+
+
+def context_table(context: pd.DataFrame) -> pd.DataFrame:
+    """Per method, context dimension and bin: decisions, tau quartiles, median scores, share changed vs the constants."""
+    rows = []
+    for method, mine in context.groupby("method", sort=False):
+        for dimension, value in ((d, v) for d in DIMENSIONS for v in _bins(mine, d)):
+            group = mine[mine[dimension] == value]
+            rows.append({"method": method, "dimension": dimension, "bin": str(value), "decisions": len(group),
+                         **{f"{tau}_{name}": group[tau].quantile(q) for tau in ("tau1", "tau2")
+                            for name, q in (("q25", 0.25), ("median", 0.5), ("q75", 0.75))},
+                         "q_target_median": group.q_target.median(), "q_occlude_median": group.q_occlude.median(),
+                         "changed_share": group.changed.mean()})
+    return pd.DataFrame(rows, columns=["method", "dimension", "bin", "decisions", "tau1_q25", "tau1_median", "tau1_q75",
+                                       "tau2_q25", "tau2_median", "tau2_q75", "q_target_median", "q_occlude_median",
+                                       "changed_share"])
+
+
+def changes(context: pd.DataFrame) -> pd.DataFrame:
+    """Per method: decisions, and how many Algorithm 1 sent to another branch than the constants would (by pair)."""
+    rows = []
+    for method, group in context.groupby("method", sort=False):
+        moved = group[group.changed]
+        pairs = moved.groupby(["fixed_branch", "rule_branch"]).size()
+        rows.append({"method": method, "decisions": len(group), "changed": len(moved),
+                     "changed_share": len(moved) / len(group),
+                     "which": "; ".join(f"{a} -> {b}: {n}" for (a, b), n in pairs.items()) or "none"})
+    return pd.DataFrame(rows, columns=["method", "decisions", "changed", "changed_share", "which"])
+
+
+def context_figure(context: pd.DataFrame) -> Figure:
+    """tau1 (top) and tau2 (bottom) as box plots per bin of each context dimension, one box per method row.
+
+    The fixed constants are dashed lines; the number of decisions is written over each box.
+    """
+    figure, axes = plt.subplots(2, len(DIMENSIONS), figsize=(15, 7), sharey=True, squeeze=False)
+    methods = list(dict.fromkeys(context.method))
+    width = 0.8 / max(1, len(methods))
+    for col, (dimension, xlabel) in enumerate(DIMENSIONS.items()):
+        bins = _bins(context, dimension)
+        for row, (tau, constant) in enumerate(zip(("tau1", "tau2"), fixed_thresholds())):
+            axis = axes[row, col]
+            for k, method in enumerate(methods):
+                mine = context[context.method == method]
+                shade = colour(mine.agent.iloc[0])
+                groups = [(i, mine[tau][mine[dimension] == value].to_numpy()) for i, value in enumerate(bins)]
+                groups = [(i, values) for i, values in groups if len(values)]
+                if not groups:
+                    continue
+                positions = [i + (k - (len(methods) - 1) / 2) * width for i, _ in groups]
+                boxes = axis.boxplot([values for _, values in groups], positions=positions, widths=width * 0.85,
+                                     patch_artist=True, manage_ticks=False, flierprops={"markersize": 2})
+                for patch in boxes["boxes"]:
+                    patch.set(facecolor=shade, alpha=0.45, edgecolor=shade)
+                for median in boxes["medians"]:
+                    median.set(color="black")
+                for x, (_, values) in zip(positions, groups):
+                    axis.text(x, 1.01, str(len(values)), ha="center", va="bottom", fontsize=6, rotation=90)
+                axis.plot([], [], color=shade, linewidth=6, alpha=0.45, label=method)
+            axis.axhline(constant, color="black", linestyle="--", linewidth=1, label="fixed-threshold's constants")
+            axis.set_xticks(range(len(bins)), [str(b) for b in bins])
+            axis.set_xlim(-0.6, max(len(bins), 1) - 0.4)
+            axis.set_ylim(-0.02, 1.12)
+            axis.set_ylabel(tau)
+            axis.grid(alpha=0.3, axis="y")
+            if row == 1:
+                axis.set_xlabel(xlabel)
+            if not bins:
+                axis.text(0.5, 0.5, _nothing(context, dimension), ha="center", va="center", transform=axis.transAxes)
+    figure.suptitle("thresholds by decision context (numbers: decisions per box)", fontsize=10)
+    legend(figure, axes.ravel())
+    return figure
+
+
+def score_figure(context: pd.DataFrame) -> Figure:
+    """Per method row: where the scores fall (grey) against the thresholds it set (colour) and the constants (dashed).
+
+    Each panel says the share of decisions whose score lies between the method's threshold and the
+    constant: the only ones whose comparison the learned threshold flips.
+    """
+    methods = list(dict.fromkeys(context.method))
+    figure, axes = plt.subplots(max(1, len(methods)), 2, figsize=(11, 2.6 * max(1, len(methods))), squeeze=False,
+                                sharex=True)
+    edges = np.linspace(0, 1, 41)
+    for row, method in enumerate(methods):
+        mine = context[context.method == method]
+        for col, (score, tau, constant) in enumerate(zip(("q_target", "q_occlude"), ("tau1", "tau2"), fixed_thresholds())):
+            axis = axes[row, col]
+            weights = np.full(len(mine), 1 / len(mine))
+            axis.hist(mine[score].clip(0, 1), edges, weights=weights, color="0.6", label="scores (Q)")
+            axis.hist(mine[tau].clip(0, 1), edges, weights=weights, color=colour(mine.agent.iloc[0]), alpha=0.6,
+                      label="the method's threshold")
+            axis.axvline(constant, color="black", linestyle="--", linewidth=1, label="fixed-threshold's constant")
+            between = ((mine[score] >= np.minimum(mine[tau], constant))
+                       & (mine[score] < np.maximum(mine[tau], constant))).mean()
+            axis.set_title(f"{method}: {score} vs {tau} ({len(mine)} decisions; {100 * between:.1f} % between)",
+                           fontsize=9)
+            axis.set_ylabel("share of decisions")
+            axis.grid(alpha=0.3)
+    for axis, label in zip(axes[-1], ("Q_target / tau1", "Q_occlude / tau2")):
+        axis.set_xlabel(label)
+    if not methods:
+        axes[0, 0].text(0.5, 0.5, "no threshold decisions recorded", ha="center", va="center",
+                        transform=axes[0, 0].transAxes)
+    legend(figure, axes.ravel())
+    return figure
+
+
+def change_figure(context: pd.DataFrame) -> Figure:
+    """Share of decisions where Algorithm 1 picked another branch with the method's thresholds than with the constants."""
+    figure, axes = plt.subplots(1, len(DIMENSIONS), figsize=(15, 3.4), sharey=True, squeeze=False)
+    for axis, (dimension, xlabel) in zip(axes[0], DIMENSIONS.items()):
+        bins = _bins(context, dimension)
+        for method, mine in context.groupby("method", sort=False):
+            share = mine.groupby(dimension, observed=True).changed.agg(["mean", "size"]).reindex(bins)
+            shown = share.dropna()
+            positions = [bins.index(b) for b in shown.index]
+            axis.plot(positions, 100 * shown["mean"], marker="o", color=colour(mine.agent.iloc[0]), label=method)
+            for x, (share_, size) in zip(positions, shown.itertuples(index=False)):
+                axis.annotate(f"{round(share_ * size)}/{int(size)}", (x, 100 * share_), textcoords="offset points",
+                              xytext=(0, 4), ha="center", fontsize=6)
+        axis.set_xticks(range(len(bins)), [str(b) for b in bins])
+        axis.set_xlabel(xlabel)
+        axis.grid(alpha=0.3)
+        if not bins:
+            axis.text(0.5, 0.5, _nothing(context, dimension), ha="center", va="center", transform=axis.transAxes)
+    axes[0, 0].set_ylabel("% of decisions, branch changed\nvs fixed-threshold's constants")
+    legend(figure, axes.ravel())
+    return figure
+
+
+def episode_figure(context: pd.DataFrame) -> Figure:
+    """One episode (a demo): per step the scores against the thresholds, and the context they were set in."""
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True, height_ratios=(3, 2))
+    steps = context.step.to_numpy()
+    tau1, tau2 = fixed_thresholds()
+    for score, tau, constant, tint in (("q_target", "tau1", tau1, "#d62728"), ("q_occlude", "tau2", tau2, "#1f77b4")):
+        top.plot(steps, context[tau], marker="o", color=tint, label=tau)
+        top.plot(steps, context[score], marker="x", linestyle=":", color=tint, label=score.replace("q_", "Q_"))
+        top.axhline(constant, color=tint, linestyle="--", linewidth=0.8, alpha=0.6, label=f"fixed {tau}")
+    for step in steps[context.changed.to_numpy(dtype=bool)]:
+        top.axvspan(step - 0.4, step + 0.4, color="0.85", zorder=0)
+    top.set_ylim(-0.05, 1.05)
+    top.set_ylabel("score / threshold")
+    top.set_title("per step (grey: the constants would have picked another branch)", fontsize=9)
+    top.legend(fontsize=7, ncol=3, loc="lower left")
+    top.grid(alpha=0.3)
+    bottom.bar(steps, context.target_visible_px.fillna(0), width=0.6, color="#ffbf00", label="target pixels")
+    bottom.set_ylabel("target pixels")
+    failures = bottom.twinx()
+    failures.plot(steps, context.failed_grasps, marker="s", drawstyle="steps-mid", color="black",
+                  label="failed grasps so far")
+    failures.set_ylabel("failed grasps so far")
+    most = context.failed_grasps.max()
+    failures.set_ylim(0, max(3.0, 0.0 if pd.isna(most) else float(most)) + 0.5)
+    bottom.set_xlabel("step")
+    bottom.set_xticks(steps)
+    bottom.set_xlim(0.4, max(3, len(steps)) + 0.6)  # a one-step episode is not one wide bar
+    figure.legend(loc="lower center", ncol=2, fontsize=7, frameon=False,
+                  handles=bottom.get_legend_handles_labels()[0] + failures.get_legend_handles_labels()[0],
+                  bbox_to_anchor=(0.5, -0.04))
+    figure.tight_layout()
+    return figure
+
+
+def _bins(context: pd.DataFrame, dimension: str) -> list:
+    """The bins of `dimension` that hold decisions, in order (object counts ascending, categories as declared)."""
+    values = context[dimension].dropna()
+    if isinstance(context[dimension].dtype, pd.CategoricalDtype):
+        return [b for b in context[dimension].cat.categories if (values == b).any()]
+    return sorted(int(v) for v in values.unique())
+
+
+def _nothing(context: pd.DataFrame, dimension: str) -> str:
+    return "no threshold decisions recorded" if context.empty else f"{dimension}: not recorded (older steps.csv)"
