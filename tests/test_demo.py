@@ -38,6 +38,14 @@ def test_demo_writes_gif_pictures_and_trace(tmp_path, capsys):
     pictures = sorted(p.name for p in (out / "steps").iterdir())
     assert pictures == ["result.png"] + [f"step_{k:02d}.png" for k in range(len(steps) + 1)]
     assert ("success" if episode["success"] else "failed") in stdout
+    # The decisions' context, as the report's threshold-context figures count it.
+    context = json.loads((out / "context.json").read_text())
+    assert [c["step"] for c in context] == [s["step"] for s in steps] and (out / "context.png").is_file()
+    assert [c["failed_grasps"] for c in context] == [s["failed_grasps"] for s in steps]
+    assert [c["target_visible_px"] for c in context] == [s["target_visible_px"] for s in steps]
+    # tau1 is the constant's 0.3, tau2 0.4 instead of 0.5: only an occluder scored in [0.4, 0.5) changes the branch.
+    assert [c["changed"] for c in context] == [c["q_target"] < 0.3 and 0.4 <= c["q_occlude"] < 0.5 for c in context]
+    assert all(f"target {s['target_visible_px']} px in view" in s["explanation"][0] for s in steps)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
 
 

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import json
+
 import pandas as pd
+import pytest
 
 from agents.runners.evaluation import run_episode
-from reports.records import STEP_COLUMNS, append_rows, load_steps
+from reports import threshold_context as tc
+from reports.plots import save
+from reports.records import EPISODE_COLUMNS, STEP_COLUMNS, append_rows, load_steps
+from xpgrl_cli.app import main
 
 
 class _ScriptedEnv:
@@ -67,3 +73,90 @@ def test_steps_csv_without_the_context_columns_loads_them_empty_and_grows(tmp_pa
     assert path.read_text().splitlines()[0] == ",".join(STEP_COLUMNS)
     assert grown.target_visible_px.tolist()[1] == 310 and grown.failed_grasps.tolist()[1] == 2
     assert pd.isna(grown.failed_grasps.iloc[0])
+
+
+def _decision(agent: str, scene: int, step: int, q_target: float, q_occlude: float, tau1: float | None,
+              tau2: float | None, pixels: int | None, failed: int | None, objects: int = 5) -> dict:
+    return {"agent": agent, "objects": objects, "scene": scene, "suite_seed": 1, "step": step, "action": "grasp",
+            "q_target": q_target, "q_occlude": q_occlude, "tau1": tau1, "tau2": tau2, "branch": "grasp_target",
+            "acted_on": 1, "action_succeeded": False, "reward": -1.0, "reason": "nothing_lifted", "lifted": None,
+            "removed": "", "displaced": "", "target_visible_px": pixels, "failed_grasps": failed}
+
+
+def _synthetic() -> pd.DataFrame:
+    """xpgrl decisions worked by hand against the constants (0.3, 0.5), a fixed-threshold one, and a vpg one."""
+    return pd.DataFrame([
+        _decision("xpgrl", 0, 1, 0.35, 0.8, 0.4, 0.6, 0, 0),  # constants grasp (0.35 >= 0.3), xpgrl removes
+        _decision("xpgrl", 0, 2, 0.9, 0.8, 0.4, 0.6, 999, 1),  # both grasp
+        _decision("xpgrl", 1, 1, 0.0, 0.55, 0.4, 0.6, 1000, 2, objects=10),  # constants remove, xpgrl looks
+        _decision("xpgrl", 1, 2, 0.0, 0.0, 0.4, 0.6, 7000, 5, objects=10),  # both look
+        _decision("fixed-threshold", 0, 1, 0.35, 0.8, 0.3, 0.5, 20, 0),
+        _decision("vpg", 0, 1, None, None, None, None, None, 0),  # no thresholds: left out
+    ])
+
+
+def test_decision_context_bins_and_branch_changes_by_hand():
+    context = tc.decision_context(_synthetic())
+    assert tc.fixed_thresholds() == (0.3, 0.5)
+    assert list(context.agent) == ["xpgrl"] * 4 + ["fixed-threshold"] and list(context.columns) == list(tc.CONTEXT_COLUMNS)
+    assert list(context.visibility.astype(str)) == ["unseen", "1-999", "1k-3k", ">=6k", "1-999"]
+    assert list(context.failures.astype(str)) == ["0", "1", "2", "3+", "0"]
+    assert list(context.fixed_branch) == ["grasp_target", "grasp_target", "remove_occluder", "next_best_view",
+                                          "grasp_target"]
+    assert list(context.changed) == [True, False, True, False, False]
+    changes = tc.changes(context).set_index("method")
+    assert changes.loc["xpgrl", "changed"] == 2 and changes.loc["xpgrl", "changed_share"] == 0.5
+    assert changes.loc["xpgrl", "which"] == "grasp_target -> remove_occluder: 1; remove_occluder -> next_best_view: 1"
+    assert changes.loc["fixed-threshold", "changed"] == 0
+    table = tc.context_table(context)
+    cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
+    assert cell.decisions == 2 and cell.changed_share == 0.5
+    assert json.loads(json.dumps(tc.context_records(context)))[0]["visibility"] == "unseen"
+
+
+@pytest.mark.parametrize("case", ["full", "older records", "no threshold agent"])
+def test_every_figure_is_drawn_from_a_tiny_frame(tmp_path, case):
+    steps = _synthetic()
+    if case == "older records":
+        steps = steps.drop(columns=["target_visible_px", "failed_grasps"])
+    elif case == "no threshold agent":
+        steps = steps[steps.agent == "vpg"]
+    context = tc.decision_context(steps)
+    assert context.empty == (case == "no threshold agent")
+    if case == "older records":
+        assert context.visibility.isna().all() and context.failed_grasps.isna().all()
+        assert set(tc.context_table(context).dimension) == {"objects"}
+    for name, draw in (("context", tc.context_figure), ("scores", tc.score_figure), ("changes", tc.change_figure)):
+        png, pdf = save(draw(context), tmp_path / name)
+        assert png.stat().st_size > 1000 and pdf.is_file()
+    save(tc.episode_figure(tc.decision_context(_synthetic()).iloc[:2]), tmp_path / "episode")
+    assert (tmp_path / "episode.png").is_file()
+
+
+def _records(folder, with_context: bool = True):
+    episodes = [{"agent": agent, "objects": 5, "scene": 0, "suite_seed": 1, "success": True, "motions": 2,
+                 "reason": "success", "target": "banana", "target_visible_fraction": 0.5, "grasps": 2, "removals": 0,
+                 "pushes": 0, "camera_moves": 0, "infeasible": 0, "wall_time_s": 1.0, "checkpoint": "", "options": ""}
+                for agent in ("xpgrl", "fixed-threshold")]
+    append_rows(folder / "episodes.csv", episodes, EPISODE_COLUMNS)
+    steps = [_decision(agent, 0, k, 0.35, 0.8, tau, tau + 0.2, 500 * k, k - 1)
+             for agent, tau in (("xpgrl", 0.4), ("fixed-threshold", 0.3)) for k in (1, 2)]
+    columns = STEP_COLUMNS if with_context else [c for c in STEP_COLUMNS if c not in ("target_visible_px", "failed_grasps")]
+    append_rows(folder / "steps.csv", steps, columns)
+
+
+@pytest.mark.parametrize("with_context", [True, False])
+def test_the_report_lists_the_threshold_context_figures(tmp_path, capsys, with_context):
+    records, out = tmp_path / "records", tmp_path / "report"
+    records.mkdir()
+    _records(records, with_context)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["report", "--results", str(records), "--out", str(out)])
+    assert exit_info.value.code == 0, capsys.readouterr().err
+    report = (out / "report.md").read_text()
+    for name in ("threshold_context", "threshold_scores", "threshold_changes"):
+        assert f"![{name}](figures/{name}.png)" in report and (out / "figures" / f"{name}.png").is_file()
+    assert "| XPG-RL | 2 | 2 | 100.0 | grasp_target -> remove_occluder: 2 |" in report
+    assert ("predate the context columns" in report) != with_context
+    rows = pd.read_csv(out / "tables" / "decision_context.csv")
+    assert len(rows) == 4 and list(rows.columns) == list(tc.CONTEXT_COLUMNS)
