@@ -296,6 +296,9 @@ def _threshold_context(folder: Path, steps: pd.DataFrame) -> list[str]:
     for name, draw in figures.items():
         plots.save(draw(context), folder / "figures" / name)
         md += [f"### {CONTEXT_FIGURES[name]}", "", f"![{name}](figures/{name}.png)", ""]
+    dependence = tc.dependence(context).round(3).astype(object).fillna("")
+    md += ["How much each threshold varies, and its Spearman rank correlation with each context value "
+           "(empty: constant, or not recorded):", "", _markdown_frame(dependence), ""]
     changed = tc.changes(context).assign(changed_share=lambda frame: (100 * frame.changed_share).round(1))
     md += ["Decisions whose branch the thresholds changed against the constants (%, and constants -> agent):", "",
            _markdown_frame(changed.rename(columns={"changed_share": "changed %"})), ""]

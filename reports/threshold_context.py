@@ -100,6 +100,25 @@ def context_table(context: pd.DataFrame) -> pd.DataFrame:
                                        "changed_share"])
 
 
+def dependence(context: pd.DataFrame) -> pd.DataFrame:
+    """Per method and threshold: its spread over all decisions and its Spearman rank correlation with each context value.
+
+    Correlation is NaN where the threshold or the context value is constant (or not recorded).
+    """
+    rows = []
+    for method, mine in context.groupby("method", sort=False):
+        for tau in ("tau1", "tau2"):
+            row = {"method": method, "threshold": tau, "decisions": len(mine), "median": mine[tau].median(),
+                   "iqr": mine[tau].quantile(0.75) - mine[tau].quantile(0.25)}
+            for column in ("objects", "target_visible_px", "failed_grasps"):
+                pair = mine[[tau, column]].astype(float).dropna()
+                varies = len(pair) > 2 and pair[tau].nunique() > 1 and pair[column].nunique() > 1
+                row[f"rho_{column}"] = pair[tau].corr(pair[column], method="spearman") if varies else np.nan
+            rows.append(row)
+    return pd.DataFrame(rows, columns=["method", "threshold", "decisions", "median", "iqr", "rho_objects",
+                                       "rho_target_visible_px", "rho_failed_grasps"])
+
+
 def changes(context: pd.DataFrame) -> pd.DataFrame:
     """Per method: decisions, and how many Algorithm 1 sent to another branch than the constants would (by pair)."""
     rows = []

@@ -112,6 +112,12 @@ def test_decision_context_bins_and_branch_changes_by_hand():
     cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
     assert cell.decisions == 2 and cell.changed_share == 0.5
     assert json.loads(json.dumps(tc.context_records(context)))[0]["visibility"] == "unseen"
+    # tau2 rises with the failures and falls with the target's pixels; tau1 is constant: no correlation.
+    rising = pd.DataFrame([_decision("xpgrl", 0, k, 0.9, 0.8, 0.4, 0.5 + 0.1 * k, 1000 - 100 * k, k) for k in range(4)])
+    row = tc.dependence(tc.decision_context(rising)).set_index("threshold")
+    assert row.loc["tau2", "rho_failed_grasps"] == pytest.approx(1.0)
+    assert row.loc["tau2", "rho_target_visible_px"] == pytest.approx(-1.0) and pd.isna(row.loc["tau2", "rho_objects"])
+    assert pd.isna(row.loc["tau1", "rho_failed_grasps"]) and row.loc["tau1", "iqr"] == 0
 
 
 @pytest.mark.parametrize("case", ["full", "older records", "no threshold agent"])
