@@ -299,6 +299,9 @@ def _threshold_context(folder: Path, steps: pd.DataFrame) -> list[str]:
     dependence = tc.dependence(context).round(3).astype(object).fillna("")
     md += ["How much each threshold varies, and its Spearman rank correlation with each context value "
            "(empty: constant, or not recorded):", "", _markdown_frame(dependence), ""]
+    md += ["How far the thresholds moved from the previous decision right after a grasp or removal that lifted "
+           "nothing (one that moved nothing leaves the policy's observation as it was):", "",
+           _markdown_frame(tc.after_failures(context).round(4)), ""]
     changed = tc.changes(context).assign(changed_share=lambda frame: (100 * frame.changed_share).round(1))
     md += ["Decisions whose branch the thresholds changed against the constants (%, and constants -> agent):", "",
            _markdown_frame(changed.rename(columns={"changed_share": "changed %"})), ""]

@@ -34,7 +34,9 @@ DIMENSIONS: dict[str, str] = {"objects": "objects", "visibility": "target pixels
 CONTEXT_COLUMNS: tuple[str, ...] = (
     "method", "agent", "objects", "scene", "suite_seed", "step", "target_visible_px", "visibility", "failed_grasps",
     "failures", "q_target", "q_occlude", "tau1", "tau2", "branch", "rule_branch", "fixed_branch", "changed",
+    "after_failure", "tau1_step", "tau2_step",
 )
+EPISODE_KEY: tuple[str, ...] = ("method", "agent", "objects", "scene", "suite_seed")
 
 
 @cache
@@ -51,17 +53,28 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
 
     `rule_branch` is Algorithm 1 on the decision's scores and thresholds, `fixed_branch` the same with
     `fixed_thresholds()`, `changed` whether they differ (No-NBV's fallback, which may make both land on
-    the same primitive, is not applied). Columns an older steps.csv lacks become empty and their bins
-    NaN; `method` defaults to the agent.
+    the same primitive, is not applied). `after_failure` says whether the motion before the decision
+    lifted nothing, and if so whether it moved nothing ("moved nothing", "moved objects"; "" otherwise);
+    `tau1_step`/`tau2_step` are the change since the episode's previous decision. Columns an older
+    steps.csv lacks become empty and their bins NaN; `method` defaults to the agent.
     """
     from agents.thresholds.priority import choose_branch
 
     frame = steps.copy()
     for column in ("target_visible_px", "failed_grasps"):
-        frame[column] = pd.to_numeric(frame[column], errors="coerce") if column in frame else np.nan
+        frame[column] = pd.to_numeric(frame[column], errors="coerce").astype(float) if column in frame else np.nan
     if "method" not in frame:
         frame["method"] = frame.agent
     frame = frame.dropna(subset=["tau1", "tau2", "q_target", "q_occlude"]).reset_index(drop=True)
+    # Each decision against the episode's previous one (rows keep their order; results align on the index).
+    ordered = frame.sort_values("step", kind="stable")
+    previous = ordered.groupby(list(EPISODE_KEY), sort=False)
+    failed_before = ordered.failed_grasps - previous.failed_grasps.shift()
+    moved = (previous.displaced.shift().fillna("") != "") | (previous.removed.shift().fillna("") != "")
+    frame["after_failure"] = pd.Series(np.where(failed_before > 0, np.where(moved, "moved objects", "moved nothing"), ""),
+                                       index=ordered.index)
+    for tau in ("tau1", "tau2"):
+        frame[f"{tau}_step"] = ordered[tau] - previous[tau].shift()
     pixels, failed = frame.target_visible_px.astype(float), frame.failed_grasps.astype(float)
     frame["visibility"] = pd.Categorical.from_codes(
         np.where(pixels.isna(), -1, np.searchsorted(VISIBILITY_EDGES, pixels.fillna(0), side="right")),
@@ -117,6 +130,22 @@ def dependence(context: pd.DataFrame) -> pd.DataFrame:
             rows.append(row)
     return pd.DataFrame(rows, columns=["method", "threshold", "decisions", "median", "iqr", "rho_objects",
                                        "rho_target_visible_px", "rho_failed_grasps"])
+
+
+def after_failures(context: pd.DataFrame) -> pd.DataFrame:
+    """Per method: how far the thresholds moved right after a grasp or removal that lifted nothing.
+
+    A failure that moved nothing leaves the scene, and so a memoryless policy's observation, as it was:
+    thresholds that do not move there cannot depend on the failures.
+    """
+    rows = []
+    for (method, kind), group in context[context.after_failure != ""].groupby(["method", "after_failure"], sort=False):
+        steps = group[["tau1_step", "tau2_step"]].abs()
+        rows.append({"method": method, "after": kind, "decisions": len(group),
+                     **{f"{tau}_{name}": getattr(steps[f"{tau}_step"], name)() for tau in ("tau1", "tau2")
+                        for name in ("median", "max")}})
+    return pd.DataFrame(rows, columns=["method", "after", "decisions", "tau1_median", "tau1_max", "tau2_median",
+                                       "tau2_max"])
 
 
 def changes(context: pd.DataFrame) -> pd.DataFrame:

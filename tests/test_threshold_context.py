@@ -112,11 +112,16 @@ def test_decision_context_bins_and_branch_changes_by_hand():
     cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
     assert cell.decisions == 2 and cell.changed_share == 0.5
     assert json.loads(json.dumps(tc.context_records(context)))[0]["visibility"] == "unseen"
+    assert list(context.after_failure) == ["", "moved nothing", "", "moved nothing", ""]
+    assert context.tau1_step.tolist()[1] == 0 and pd.isna(context.tau1_step.iloc[0])
     # tau2 rises with the failures and falls with the target's pixels; tau1 is constant: no correlation.
     rising = pd.DataFrame([_decision("xpgrl", 0, k, 0.9, 0.8, 0.4, 0.5 + 0.1 * k, 1000 - 100 * k, k) for k in range(4)])
     row = tc.dependence(tc.decision_context(rising)).set_index("threshold")
     assert row.loc["tau2", "rho_failed_grasps"] == pytest.approx(1.0)
     assert row.loc["tau2", "rho_target_visible_px"] == pytest.approx(-1.0) and pd.isna(row.loc["tau2", "rho_objects"])
+    moved = tc.after_failures(tc.decision_context(rising.assign(displaced=["", "", "4", ""]))).set_index("after")
+    assert moved.loc["moved objects", "decisions"] == 1 and moved.loc["moved objects", "tau2_max"] == pytest.approx(0.1)
+    assert moved.loc["moved nothing", "decisions"] == 2
     assert pd.isna(row.loc["tau1", "rho_failed_grasps"]) and row.loc["tau1", "iqr"] == 0
 
 
