@@ -225,8 +225,8 @@ def score_figure(context: pd.DataFrame) -> Figure:
             axis.axvline(constant, color="black", linestyle="--", linewidth=1, label="fixed-threshold's constant")
             between = ((mine[score] >= np.minimum(mine[tau], constant))
                        & (mine[score] < np.maximum(mine[tau], constant))).mean()
-            axis.set_title(f"{method}: {score} vs {tau} ({len(mine)} decisions; {100 * between:.1f} % between)",
-                           fontsize=9)
+            axis.set_title(f"{method}: {score} vs {tau} ({len(mine)} decisions; {100 * between:.1f} % of scores "
+                           "between the two)", fontsize=9)
             axis.set_ylabel("share of decisions")
             axis.grid(alpha=0.3)
     for axis, label in zip(axes[-1], ("Q_target / tau1", "Q_occlude / tau2")):
@@ -239,7 +239,10 @@ def score_figure(context: pd.DataFrame) -> Figure:
 
 
 def change_figure(context: pd.DataFrame) -> Figure:
-    """Share of decisions where Algorithm 1 picked another branch with the method's thresholds than with the constants."""
+    """Share of decisions where Algorithm 1 picked another branch with the method's thresholds than with the constants.
+
+    Points where something changed are labelled changed/decisions.
+    """
     figure, axes = plt.subplots(1, len(DIMENSIONS), figsize=(15, 3.4), sharey=True, squeeze=False)
     for axis, (dimension, xlabel) in zip(axes[0], DIMENSIONS.items()):
         bins = _bins(context, dimension)
@@ -249,6 +252,8 @@ def change_figure(context: pd.DataFrame) -> Figure:
             positions = [bins.index(b) for b in shown.index]
             axis.plot(positions, 100 * shown["mean"], marker="o", color=colour(mine.agent.iloc[0]), label=method)
             for x, (share_, size) in zip(positions, shown.itertuples(index=False)):
+                if share_ == 0:  # only where something changed: zeros of several methods would overprint
+                    continue
                 axis.annotate(f"{round(share_ * size)}/{int(size)}", (x, 100 * share_), textcoords="offset points",
                               xytext=(0, 4), ha="center", fontsize=6)
         axis.set_xticks(range(len(bins)), [str(b) for b in bins])
