@@ -281,7 +281,8 @@ def _threshold_context(folder: Path, steps: pd.DataFrame) -> list[str]:
           "the target's pixels in the view it was made on (`target_visible_px`; 0 = unseen) and the episode's earlier "
           "grasps and removals that lifted nothing (`failed_grasps`). \"Changed\" counts decisions where Algorithm 1 "
           f"picks another branch with the agent's thresholds than with `fixed-threshold`'s tuned constants ({tau1} / "
-          f"{tau2}) on the same scores (No-NBV's fallback not applied). `tables/decision_context.csv` holds the rows "
+          f"{tau2}) on the same scores (not counted where No-NBV's fallback then did what the constants pick). "
+          "`tables/decision_context.csv` holds the rows "
           "(`xpgrl demo` writes the same for one episode as `context.json`).", ""]
     context = tc.decision_context(steps)
     if context.empty:

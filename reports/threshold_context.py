@@ -52,8 +52,9 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
     """One row per decision with thresholds (CONTEXT_COLUMNS), the context binned.
 
     `rule_branch` is Algorithm 1 on the decision's scores and thresholds, `fixed_branch` the same with
-    `fixed_thresholds()`, `changed` whether they differ (No-NBV's fallback, which may make both land on
-    the same primitive, is not applied). `after_failure` says whether the motion before the decision
+    `fixed_thresholds()`, `changed` whether they differ, unless the agent's recorded `branch` is a
+    fallback that landed on `fixed_branch` (No-NBV grasps or removes instead of the view its rule
+    picked: then it did what the constants would have done). `after_failure` says whether the motion before the decision
     lifted nothing, and if so whether it moved nothing ("moved nothing", "moved objects"; "" otherwise);
     `tau1_step`/`tau2_step` are the change since the episode's previous decision. Columns an older
     steps.csv lacks become empty and their bins NaN; `method` defaults to the agent.
@@ -86,9 +87,10 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
     rows = frame[["q_target", "q_occlude", "tau1", "tau2"]].itertuples(index=False)
     frame["rule_branch"] = [choose_branch(q1, q2, t1, t2).value for q1, q2, t1, t2 in rows]
     frame["fixed_branch"] = [choose_branch(q1, q2, tau1, tau2).value for q1, q2 in zip(frame.q_target, frame.q_occlude)]
-    frame["changed"] = frame.rule_branch != frame.fixed_branch
     if "branch" not in frame:
         frame["branch"] = ""
+    fell_back_alike = (frame.branch != frame.rule_branch) & (frame.branch == frame.fixed_branch)
+    frame["changed"] = (frame.rule_branch != frame.fixed_branch) & ~fell_back_alike
     return frame[list(CONTEXT_COLUMNS)]
 
 

@@ -86,11 +86,15 @@ def _decision(agent: str, scene: int, step: int, q_target: float, q_occlude: flo
 def _synthetic() -> pd.DataFrame:
     """xpgrl decisions worked by hand against the constants (0.3, 0.5), a fixed-threshold one, and a vpg one."""
     return pd.DataFrame([
-        _decision("xpgrl", 0, 1, 0.35, 0.8, 0.4, 0.6, 0, 0),  # constants grasp (0.35 >= 0.3), xpgrl removes
+        _decision("xpgrl", 0, 1, 0.35, 0.8, 0.4, 0.6, 0, 0) | {"branch": "remove_occluder"},  # constants grasp (0.35 >= 0.3)
         _decision("xpgrl", 0, 2, 0.9, 0.8, 0.4, 0.6, 999, 1),  # both grasp
-        _decision("xpgrl", 1, 1, 0.0, 0.55, 0.4, 0.6, 1000, 2, objects=10),  # constants remove, xpgrl looks
-        _decision("xpgrl", 1, 2, 0.0, 0.0, 0.4, 0.6, 7000, 5, objects=10),  # both look
+        _decision("xpgrl", 1, 1, 0.0, 0.55, 0.4, 0.6, 1000, 2, objects=10) | {"branch": "next_best_view"},  # constants remove
+        _decision("xpgrl", 1, 2, 0.0, 0.0, 0.4, 0.6, 7000, 5, objects=10) | {"branch": "next_best_view"},  # both look
         _decision("fixed-threshold", 0, 1, 0.35, 0.8, 0.3, 0.5, 20, 0),
+        # No-NBV: its rule looks (0.0 < 0.6, 0.55 < 0.7), its fallback removes, as the constants would.
+        _decision("xpgrl-no-nbv", 0, 1, 0.0, 0.55, 0.6, 0.7, 20, 0) | {"branch": "remove_occluder"},
+        # Its rule looks again, its fallback grasps the target (0.2 > 0: a candidate), the constants would remove.
+        _decision("xpgrl-no-nbv", 0, 2, 0.2, 0.6, 0.6, 0.7, 20, 0) | {"branch": "grasp_target"},
         _decision("vpg", 0, 1, None, None, None, None, None, 0),  # no thresholds: left out
     ])
 
@@ -98,12 +102,14 @@ def _synthetic() -> pd.DataFrame:
 def test_decision_context_bins_and_branch_changes_by_hand():
     context = tc.decision_context(_synthetic())
     assert tc.fixed_thresholds() == (0.3, 0.5)
-    assert list(context.agent) == ["xpgrl"] * 4 + ["fixed-threshold"] and list(context.columns) == list(tc.CONTEXT_COLUMNS)
-    assert list(context.visibility.astype(str)) == ["unseen", "1-999", "1k-3k", ">=6k", "1-999"]
-    assert list(context.failures.astype(str)) == ["0", "1", "2", "3+", "0"]
+    assert list(context.agent) == ["xpgrl"] * 4 + ["fixed-threshold"] + ["xpgrl-no-nbv"] * 2
+    assert list(context.columns) == list(tc.CONTEXT_COLUMNS)
+    assert list(context.visibility.astype(str)) == ["unseen", "1-999", "1k-3k", ">=6k", "1-999", "1-999", "1-999"]
+    assert list(context.failures.astype(str)) == ["0", "1", "2", "3+", "0", "0", "0"]
     assert list(context.fixed_branch) == ["grasp_target", "grasp_target", "remove_occluder", "next_best_view",
-                                          "grasp_target"]
-    assert list(context.changed) == [True, False, True, False, False]
+                                          "grasp_target", "remove_occluder", "remove_occluder"]
+    assert list(context.rule_branch)[5:] == ["next_best_view", "next_best_view"]
+    assert list(context.changed) == [True, False, True, False, False, False, True]
     changes = tc.changes(context).set_index("method")
     assert changes.loc["xpgrl", "changed"] == 2 and changes.loc["xpgrl", "changed_share"] == 0.5
     assert changes.loc["xpgrl", "which"] == "grasp_target -> remove_occluder: 1; remove_occluder -> next_best_view: 1"
@@ -112,7 +118,7 @@ def test_decision_context_bins_and_branch_changes_by_hand():
     cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
     assert cell.decisions == 2 and cell.changed_share == 0.5
     assert json.loads(json.dumps(tc.context_records(context)))[0]["visibility"] == "unseen"
-    assert list(context.after_failure) == ["", "moved nothing", "", "moved nothing", ""]
+    assert list(context.after_failure) == ["", "moved nothing", "", "moved nothing", "", "", ""]
     assert context.tau1_step.tolist()[1] == 0 and pd.isna(context.tau1_step.iloc[0])
     # tau2 rises with the failures and falls with the target's pixels; tau1 is constant: no correlation.
     rising = pd.DataFrame([_decision("xpgrl", 0, k, 0.9, 0.8, 0.4, 0.5 + 0.1 * k, 1000 - 100 * k, k) for k in range(4)])
@@ -150,8 +156,9 @@ def _records(folder, with_context: bool = True):
                  "pushes": 0, "camera_moves": 0, "infeasible": 0, "wall_time_s": 1.0, "checkpoint": "", "options": ""}
                 for agent in ("xpgrl", "fixed-threshold")]
     append_rows(folder / "episodes.csv", episodes, EPISODE_COLUMNS)
-    steps = [_decision(agent, 0, k, 0.35, 0.8, tau, tau + 0.2, 500 * k, k - 1)
-             for agent, tau in (("xpgrl", 0.4), ("fixed-threshold", 0.3)) for k in (1, 2)]
+    steps = [_decision(agent, 0, k, 0.35, 0.8, tau, tau + 0.2, 500 * k, k - 1) | {"branch": branch}
+             for agent, tau, branch in (("xpgrl", 0.4, "remove_occluder"), ("fixed-threshold", 0.3, "grasp_target"))
+             for k in (1, 2)]
     columns = STEP_COLUMNS if with_context else [c for c in STEP_COLUMNS if c not in ("target_visible_px", "failed_grasps")]
     append_rows(folder / "steps.csv", steps, columns)
 
