@@ -95,8 +95,9 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
 
 
 def context_records(context: pd.DataFrame) -> list[dict]:
-    """`decision_context` rows as JSON-ready dicts (bins as their labels, missing values as None)."""
-    return json.loads(context.to_json(orient="records"))
+    """`decision_context` rows as JSON-ready dicts (bins as their labels, counts as whole numbers, missing as None)."""
+    counts = {column: "Int64" for column in ("target_visible_px", "failed_grasps")}
+    return json.loads(context.astype(counts).to_json(orient="records"))
 
 
 def context_table(context: pd.DataFrame) -> pd.DataFrame:

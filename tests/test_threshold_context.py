@@ -117,7 +117,9 @@ def test_decision_context_bins_and_branch_changes_by_hand():
     table = tc.context_table(context)
     cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
     assert cell.decisions == 2 and cell.changed_share == 0.5
-    assert json.loads(json.dumps(tc.context_records(context)))[0]["visibility"] == "unseen"
+    records = tc.context_records(context)
+    assert records[0]["visibility"] == "unseen" and records[1]["target_visible_px"] == 999
+    assert isinstance(records[1]["failed_grasps"], int) and json.loads(json.dumps(records)) == records
     assert list(context.after_failure) == ["", "moved nothing", "", "moved nothing", "", "", ""]
     assert context.tau1_step.tolist()[1] == 0 and pd.isna(context.tau1_step.iloc[0])
     # tau2 rises with the failures and falls with the target's pixels; tau1 is constant: no correlation.
