@@ -54,9 +54,9 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
     `rule_branch` is Algorithm 1 on the decision's scores and thresholds, `fixed_branch` the same with
     `fixed_thresholds()`, `changed` whether they differ, unless the agent's recorded `branch` is a
     fallback that landed on `fixed_branch` (No-NBV grasps or removes instead of the view its rule
-    picked: then it did what the constants would have done). `after_failure` says whether the motion before the decision
-    lifted nothing, and if so whether it moved nothing ("moved nothing", "moved objects"; "" otherwise);
-    `tau1_step`/`tau2_step` are the change since the episode's previous decision. Columns an older
+    picked: then it did what the constants would have done). `after_failure` says whether the motion
+    before the decision lifted nothing, and if so whether it moved anything ("moved nothing", "moved
+    objects"; "" otherwise); `tau1_step`/`tau2_step` are the change since the episode's previous decision. Columns an older
     steps.csv lacks become empty and their bins NaN; `method` defaults to the agent.
     """
     from agents.thresholds.priority import choose_branch
@@ -76,7 +76,7 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
                                        index=ordered.index)
     for tau in ("tau1", "tau2"):
         frame[f"{tau}_step"] = ordered[tau] - previous[tau].shift()
-    pixels, failed = frame.target_visible_px.astype(float), frame.failed_grasps.astype(float)
+    pixels, failed = frame.target_visible_px, frame.failed_grasps
     frame["visibility"] = pd.Categorical.from_codes(
         np.where(pixels.isna(), -1, np.searchsorted(VISIBILITY_EDGES, pixels.fillna(0), side="right")),
         VISIBILITY_LABELS, ordered=True)
@@ -152,11 +152,15 @@ def after_failures(context: pd.DataFrame) -> pd.DataFrame:
 
 
 def changes(context: pd.DataFrame) -> pd.DataFrame:
-    """Per method: decisions, and how many Algorithm 1 sent to another branch than the constants would (by pair)."""
+    """Per method: decisions, and how many went to another branch than the constants' (by pair: constants -> agent).
+
+    The agent's side is the branch it recorded (a No-NBV fallback, not the view its rule picked).
+    """
     rows = []
     for method, group in context.groupby("method", sort=False):
         moved = group[group.changed]
-        pairs = moved.groupby(["fixed_branch", "rule_branch"]).size()
+        acted = moved.branch.where(moved.branch != "", moved.rule_branch)
+        pairs = moved.assign(acted=acted).groupby(["fixed_branch", "acted"]).size()
         rows.append({"method": method, "decisions": len(group), "changed": len(moved),
                      "changed_share": len(moved) / len(group),
                      "which": "; ".join(f"{a} -> {b}: {n}" for (a, b), n in pairs.items()) or "none"})

@@ -114,6 +114,7 @@ def test_decision_context_bins_and_branch_changes_by_hand():
     assert changes.loc["xpgrl", "changed"] == 2 and changes.loc["xpgrl", "changed_share"] == 0.5
     assert changes.loc["xpgrl", "which"] == "grasp_target -> remove_occluder: 1; remove_occluder -> next_best_view: 1"
     assert changes.loc["fixed-threshold", "changed"] == 0
+    assert changes.loc["xpgrl-no-nbv", "which"] == "remove_occluder -> grasp_target: 1"  # its fallback, not its rule
     table = tc.context_table(context)
     cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
     assert cell.decisions == 2 and cell.changed_share == 0.5
