@@ -32,7 +32,8 @@ short hash of the code that played the episode (`-dirty` if the tree had changes
 a hash of the env and perception configuration (`agents.runners.provenance`)."""
 
 ADDED_COLUMNS: dict[str, str] = {"options": "", "commit": "", "config_hash": "", "pixel": "", "angle": "", "q_grasp": "",
-                                  "q_push": "", "q_move": "", "why": "", "target_visible_px": "", "failed_grasps": ""}
+                                  "q_push": "", "q_move": "", "why": "", "target_visible_px": "", "failed_grasps": "",
+                                  "scorer": ""}
 """Columns added after files were first written, with the value an older file without them means
 ("" = not recorded). Such files load with the value filled in, and are rewritten with the columns before
 anything is appended."""
@@ -40,7 +41,7 @@ anything is appended."""
 STEP_COLUMNS: tuple[str, ...] = (
     *KEY_COLUMNS, "step", "action", "q_target", "q_occlude", "tau1", "tau2", "branch", "acted_on",
     "action_succeeded", "reward", "reason", "lifted", "removed", "displaced",
-    "pixel", "angle", "q_grasp", "q_push", "q_move", "why", "target_visible_px", "failed_grasps",
+    "pixel", "angle", "q_grasp", "q_push", "q_move", "why", "target_visible_px", "failed_grasps", "scorer",
 )
 """`step` counts from 1; `action` is the primitive executed, `reason` the motion's outcome;
 `removed` and `displaced` are space-separated object ids. The pixel-wise baselines fill `pixel`
@@ -48,7 +49,8 @@ STEP_COLUMNS: tuple[str, ...] = (
 (`q_grasp`, `q_push`, `q_move`: MPGNet's move is the remove primitive) and `why` the branch was chosen.
 The context a decision was made in: `target_visible_px`, the target's pixels in the view it was made on
 (threshold and skill agents; empty for others), and `failed_grasps`, how many of the episode's earlier
-grasps and removals were executed and lifted nothing (every agent; `lifted_nothing`)."""
+grasps and removals were executed and lifted nothing (every agent; `lifted_nothing`). `scorer` is
+the grasp scorer the threshold and skill agents' scores came from ("analytic", "learned" or a model folder)."""
 
 # How each column is parsed back; "?" marks columns that may be empty.
 _KINDS: dict[str, str] = {
@@ -60,7 +62,7 @@ _KINDS: dict[str, str] = {
     "q_occlude": "float?", "tau1": "float?", "tau2": "float?", "branch": "str", "acted_on": "int?",
     "action_succeeded": "bool", "reward": "float", "lifted": "int?", "removed": "str", "displaced": "str",
     "pixel": "str", "angle": "float?", "q_grasp": "float?", "q_push": "float?", "q_move": "float?", "why": "str",
-    "target_visible_px": "int?", "failed_grasps": "int?",
+    "target_visible_px": "int?", "failed_grasps": "int?", "scorer": "str",
 }
 _KIND_NAMES = {"int": "a whole number", "float": "a number", "bool": "True or False"}
 

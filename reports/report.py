@@ -273,15 +273,17 @@ CONTEXT_FIGURES: dict[str, str] = {
 
 def _threshold_context(folder: Path, steps: pd.DataFrame) -> list[str]:
     """What the threshold agents' thresholds depend on, and whether they decide anything the constants would not."""
+    from agents.thresholds.references import TUNED_THRESHOLDS
     from reports import threshold_context as tc
 
-    tau1, tau2 = tc.fixed_thresholds()
+    tuned = ", ".join(f"{scorer} {tau1} / {tau2}" for scorer, (tau1, tau2) in TUNED_THRESHOLDS.items())
     md = ["## What the thresholds depend on", "",
           "Every decision of an agent with thresholds (seeded suites), in the context it was made in: the object count, "
           "the target's pixels in the view it was made on (`target_visible_px`; 0 = unseen) and the episode's earlier "
           "grasps and removals that lifted nothing (`failed_grasps`). \"Changed\" counts decisions where Algorithm 1 "
-          f"picks another branch with the agent's thresholds than with `fixed-threshold`'s tuned constants ({tau1} / "
-          f"{tau2}) on the same scores (not counted where No-NBV's fallback then did what the constants pick). "
+          "picks another branch with the agent's thresholds than with `fixed-threshold`'s constants tuned for the "
+          f"scorer the scores came from ({tuned}; `{tc.UNRECORDED_SCORER}` for records without a `scorer` column) on the "
+          "same scores (not counted where No-NBV's fallback then did what the constants pick). "
           "`tables/decision_context.csv` holds the rows "
           "(`xpgrl demo` writes the same for one episode as `context.json`).", ""]
     context = tc.decision_context(steps)

@@ -10,7 +10,6 @@ the demo's `context.json` are made from its output, so report and demo show the 
 
 from __future__ import annotations
 
-import inspect
 import json
 from functools import cache
 
@@ -33,30 +32,45 @@ DIMENSIONS: dict[str, str] = {"objects": "objects", "visibility": "target pixels
 """Context column -> axis label, in the order the figures show them."""
 CONTEXT_COLUMNS: tuple[str, ...] = (
     "method", "agent", "objects", "scene", "suite_seed", "step", "target_visible_px", "visibility", "failed_grasps",
-    "failures", "q_target", "q_occlude", "tau1", "tau2", "branch", "rule_branch", "fixed_branch", "changed",
-    "after_failure", "tau1_step", "tau2_step",
+    "failures", "q_target", "q_occlude", "tau1", "tau2", "scorer", "fixed_tau1", "fixed_tau2", "branch", "rule_branch",
+    "fixed_branch", "changed", "after_failure", "tau1_step", "tau2_step",
 )
 EPISODE_KEY: tuple[str, ...] = ("method", "agent", "objects", "scene", "suite_seed")
 
 
+UNRECORDED_SCORER = "analytic"
+"""The scorer of decisions recorded before steps.csv had a `scorer` column (and no `scorer=` option):
+the default until the learned scorer became it, before the context columns existed."""
+
+
 @cache
-def fixed_thresholds() -> tuple[float, float]:
-    """`fixed-threshold`'s default (tau1, tau2): the grid search's winner, read from its constructor."""
+def fixed_thresholds(scorer: str) -> tuple[float, float]:
+    """`fixed-threshold`'s default (tau1, tau2) with `scorer`: the grid search's winner for it."""
     from agents.thresholds.references import FixedThresholdAgent
 
-    parameters = inspect.signature(FixedThresholdAgent).parameters
-    return float(parameters["tau1"].default), float(parameters["tau2"].default)
+    tuned = FixedThresholdAgent.option_defaults({"scorer": scorer})
+    return float(tuned["tau1"]), float(tuned["tau2"])
+
+
+def decision_scorer(steps: pd.DataFrame) -> pd.Series:
+    """Per step row, the grasp scorer its scores came from: the `scorer` column, else a `scorer=` option, else
+    UNRECORDED_SCORER."""
+    recorded = steps["scorer"].fillna("").astype(str) if "scorer" in steps else pd.Series("", index=steps.index)
+    options = steps["options"].fillna("").astype(str) if "options" in steps else pd.Series("", index=steps.index)
+    option = options.str.extract(r"(?:^| )scorer=(\S+)", expand=False).fillna("")
+    return recorded.where(recorded != "", option.where(option != "", UNRECORDED_SCORER))
 
 
 def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
     """One row per decision with thresholds (CONTEXT_COLUMNS), the context binned.
 
     `rule_branch` is Algorithm 1 on the decision's scores and thresholds, `fixed_branch` the same with
-    `fixed_thresholds()`, `changed` whether they differ, unless the agent's recorded `branch` is a
-    fallback that landed on `fixed_branch` (No-NBV grasps or removes instead of the view its rule
-    picked: then it did what the constants would have done). `after_failure` says whether the motion
-    before the decision lifted nothing, and if so whether it moved anything ("moved nothing", "moved
-    objects"; "" otherwise); `tau1_step`/`tau2_step` are the change since the episode's previous decision. Columns an older
+    the constants tuned for the decision's scorer (`fixed_tau1`, `fixed_tau2`; `decision_scorer`),
+    `changed` whether they differ, unless the agent's recorded `branch` is a fallback that landed on
+    `fixed_branch` (No-NBV grasps or removes instead of the view its rule picked: then it did what the
+    constants would have done). `after_failure` says whether the motion before the decision lifted
+    nothing, and if so whether it moved anything ("moved nothing", "moved objects"; "" otherwise);
+    `tau1_step`/`tau2_step` are the change since the episode's previous decision. Columns an older
     steps.csv lacks become empty and their bins NaN; `method` defaults to the agent.
     """
     from agents.thresholds.priority import choose_branch
@@ -67,6 +81,9 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
     if "method" not in frame:
         frame["method"] = frame.agent
     frame = frame.dropna(subset=["tau1", "tau2", "q_target", "q_occlude"]).reset_index(drop=True)
+    frame["scorer"] = decision_scorer(frame)
+    constants = frame.scorer.map(fixed_thresholds)
+    frame["fixed_tau1"], frame["fixed_tau2"] = constants.str[0].astype(float), constants.str[1].astype(float)
     # Each decision against the episode's previous one (rows keep their order; results align on the index).
     ordered = frame.sort_values("step", kind="stable")
     previous = ordered.groupby(list(EPISODE_KEY), sort=False)
@@ -83,10 +100,11 @@ def decision_context(steps: pd.DataFrame) -> pd.DataFrame:
     frame["failures"] = pd.Categorical.from_codes(
         np.where(failed.isna(), -1, np.minimum(failed.fillna(0), len(FAILURE_LABELS) - 1)).astype(int),
         FAILURE_LABELS, ordered=True)
-    tau1, tau2 = fixed_thresholds()
-    rows = frame[["q_target", "q_occlude", "tau1", "tau2"]].itertuples(index=False)
-    frame["rule_branch"] = [choose_branch(q1, q2, t1, t2).value for q1, q2, t1, t2 in rows]
-    frame["fixed_branch"] = [choose_branch(q1, q2, tau1, tau2).value for q1, q2 in zip(frame.q_target, frame.q_occlude)]
+    scores = frame[["q_target", "q_occlude"]].itertuples(index=False)
+    frame["rule_branch"] = [choose_branch(q1, q2, t1, t2).value for (q1, q2), t1, t2 in zip(scores, frame.tau1, frame.tau2)]
+    scores = frame[["q_target", "q_occlude"]].itertuples(index=False)
+    frame["fixed_branch"] = [choose_branch(q1, q2, t1, t2).value
+                             for (q1, q2), t1, t2 in zip(scores, frame.fixed_tau1, frame.fixed_tau2)]
     if "branch" not in frame:
         frame["branch"] = ""
     fell_back_alike = (frame.branch != frame.rule_branch) & (frame.branch == frame.fixed_branch)
@@ -177,7 +195,7 @@ def context_figure(context: pd.DataFrame) -> Figure:
     width = 0.8 / max(1, len(methods))
     for col, (dimension, xlabel) in enumerate(DIMENSIONS.items()):
         bins = _bins(context, dimension)
-        for row, (tau, constant) in enumerate(zip(("tau1", "tau2"), fixed_thresholds())):
+        for row, tau in enumerate(("tau1", "tau2")):
             axis = axes[row, col]
             for k, method in enumerate(methods):
                 mine = context[context.method == method]
@@ -196,7 +214,8 @@ def context_figure(context: pd.DataFrame) -> Figure:
                 for x, (_, values) in zip(positions, groups):
                     axis.text(x, 1.01, str(len(values)), ha="center", va="bottom", fontsize=6, rotation=90)
                 axis.plot([], [], color=shade, linewidth=6, alpha=0.45, label=method)
-            axis.axhline(constant, color="black", linestyle="--", linewidth=1, label="fixed-threshold's constants")
+            for constant in sorted(context[f"fixed_{tau}"].unique()):
+                axis.axhline(constant, color="black", linestyle="--", linewidth=1, label="fixed-threshold's constants")
             axis.set_xticks(range(len(bins)), [str(b) for b in bins])
             axis.set_xlim(-0.6, max(len(bins), 1) - 0.4)
             axis.set_ylim(-0.02, 1.12)
@@ -223,13 +242,15 @@ def score_figure(context: pd.DataFrame) -> Figure:
     edges = np.linspace(0, 1, 41)
     for row, method in enumerate(methods):
         mine = context[context.method == method]
-        for col, (score, tau, constant) in enumerate(zip(("q_target", "q_occlude"), ("tau1", "tau2"), fixed_thresholds())):
+        for col, (score, tau) in enumerate(zip(("q_target", "q_occlude"), ("tau1", "tau2"))):
             axis = axes[row, col]
+            constant = mine[f"fixed_{tau}"]
             weights = np.full(len(mine), 1 / len(mine))
             axis.hist(mine[score].clip(0, 1), edges, weights=weights, color="0.6", label="scores (Q)")
             axis.hist(mine[tau].clip(0, 1), edges, weights=weights, color=colour(mine.agent.iloc[0]), alpha=0.6,
                       label="the method's threshold")
-            axis.axvline(constant, color="black", linestyle="--", linewidth=1, label="fixed-threshold's constant")
+            for value in sorted(constant.unique()):
+                axis.axvline(value, color="black", linestyle="--", linewidth=1, label="fixed-threshold's constant")
             between = ((mine[score] >= np.minimum(mine[tau], constant))
                        & (mine[score] < np.maximum(mine[tau], constant))).mean()
             axis.set_title(f"{method}: {score} vs {tau} ({len(mine)} decisions; {100 * between:.1f} % of scores "
@@ -277,7 +298,7 @@ def episode_figure(context: pd.DataFrame) -> Figure:
     """One episode (a demo): per step the scores against the thresholds, and the context they were set in."""
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True, height_ratios=(3, 2))
     steps = context.step.to_numpy()
-    tau1, tau2 = fixed_thresholds()
+    tau1, tau2 = context.fixed_tau1.iloc[0], context.fixed_tau2.iloc[0]
     for score, tau, constant, tint in (("q_target", "tau1", tau1, "#d62728"), ("q_occlude", "tau2", tau2, "#1f77b4")):
         top.plot(steps, context[tau], marker="o", color=tint, label=tau)
         top.plot(steps, context[score], marker="x", linestyle=":", color=tint, label=score.replace("q_", "Q_"))

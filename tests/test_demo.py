@@ -8,6 +8,7 @@ import imageio.v3 as iio
 import pytest
 
 from agents.runners.demo import explain
+from perception.grasps import DEFAULT_SCORER
 from xpgrl_cli.app import main
 
 
@@ -43,8 +44,10 @@ def test_demo_writes_gif_pictures_and_trace(tmp_path, capsys):
     assert [c["step"] for c in context] == [s["step"] for s in steps] and (out / "context.png").is_file()
     assert [c["failed_grasps"] for c in context] == [s["failed_grasps"] for s in steps]
     assert [c["target_visible_px"] for c in context] == [s["target_visible_px"] for s in steps]
-    # tau1 is the constant's 0.3, tau2 0.4 instead of 0.5: only an occluder scored in [0.4, 0.5) changes the branch.
-    assert [c["changed"] for c in context] == [c["q_target"] < 0.3 and 0.4 <= c["q_occlude"] < 0.5 for c in context]
+    # tau1 is the tuned constant 0.3, tau2 0.4 is not: only an occluder scored between the two changes the branch.
+    assert {c["scorer"] for c in context} == {DEFAULT_SCORER} and all(c["fixed_tau1"] == 0.3 for c in context)
+    assert [c["changed"] for c in context] == [
+        c["q_target"] < 0.3 and min(0.4, c["fixed_tau2"]) <= c["q_occlude"] < max(0.4, c["fixed_tau2"]) for c in context]
     assert all(f"target {s['target_visible_px']} px in view" in s["explanation"][0] for s in steps)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
 

@@ -101,7 +101,8 @@ def _synthetic() -> pd.DataFrame:
 
 def test_decision_context_bins_and_branch_changes_by_hand():
     context = tc.decision_context(_synthetic())
-    assert tc.fixed_thresholds() == (0.3, 0.5)
+    assert tc.fixed_thresholds("analytic") == (0.3, 0.5) and tc.fixed_thresholds("learned") == (0.3, 0.3)
+    assert set(context.scorer) == {"analytic"} and set(context.fixed_tau2) == {0.5}  # no scorer recorded: analytic
     assert list(context.agent) == ["xpgrl"] * 4 + ["fixed-threshold"] + ["xpgrl-no-nbv"] * 2
     assert list(context.columns) == list(tc.CONTEXT_COLUMNS)
     assert list(context.visibility.astype(str)) == ["unseen", "1-999", "1k-3k", ">=6k", "1-999", "1-999", "1-999"]
@@ -118,6 +119,12 @@ def test_decision_context_bins_and_branch_changes_by_hand():
     table = tc.context_table(context)
     cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
     assert cell.decisions == 2 and cell.changed_share == 0.5
+    # The constants are the scorer's: with the learned scorer's 0.3 / 0.3 an occluder at 0.4 is removed.
+    learned = [_decision("xpgrl", 2, 1, 0.0, 0.4, 0.4, 0.5, 10, 0) | {"branch": "next_best_view", "scorer": scorer}
+               for scorer in ("learned", "")]
+    by_scorer = tc.decision_context(pd.DataFrame(learned).assign(options=["", "scorer=learned"]))
+    assert list(by_scorer.fixed_branch) == ["remove_occluder"] * 2 and by_scorer.changed.all()
+    assert list(by_scorer.scorer) == ["learned", "learned"]  # the column, else the option
     records = tc.context_records(context)
     assert records[0]["visibility"] == "unseen" and records[1]["target_visible_px"] == 999
     assert isinstance(records[1]["failed_grasps"], int) and json.loads(json.dumps(records)) == records

@@ -208,6 +208,7 @@ def _step_fields(step: int, reward: float, motion: dict[str, Any], decision: dic
         "pixel": decision.get("pixel", ""), "angle": decision.get("angle"), "q_grasp": decision.get("q_grasp"),
         "q_push": decision.get("q_push"), "q_move": decision.get("q_move"), "why": decision.get("why", ""),
         "target_visible_px": decision.get("target_visible_px"), "failed_grasps": failed_grasps,
+        "scorer": decision.get("scorer", ""),
     }
 
 

@@ -61,12 +61,15 @@ class Decision:
     nbv_score: float | None = None
     infeasible: str = ""
     """Why the branch had nothing to act on ('' if it had)."""
+    scorer: str = ""
+    """The grasp scorer the scores came from (`GraspDetector.scorer`)."""
 
     def as_dict(self) -> dict:
         return {"branch": self.branch.value, "q_target": self.q_target, "q_occlude": self.q_occlude,
                 "tau1": self.tau1, "tau2": self.tau2, "target_visible_px": self.target_visible_px,
                 "occluders": list(self.occluders), "acted_on": self.acted_on,
-                "acted_on_reason": self.acted_on_reason, "nbv_score": self.nbv_score, "infeasible": self.infeasible}
+                "acted_on_reason": self.acted_on_reason, "nbv_score": self.nbv_score, "infeasible": self.infeasible,
+                "scorer": self.scorer}
 
 
 class PriorityPerception:

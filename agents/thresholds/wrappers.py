@@ -70,7 +70,7 @@ class _PriorityEnv(gym.Wrapper):
         s = self.perception.summary
         assert s is not None
         return Decision(branch, float(s.q_target), float(s.q_occlude), tau1, tau2, int(s.target_visible_px),
-                        list(s.occluder_ids))
+                        list(s.occluder_ids), scorer=str(self.perception.detector.scorer))
 
 
 class ThresholdEnv(_PriorityEnv):
