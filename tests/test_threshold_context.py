@@ -46,7 +46,7 @@ def _motion(primitive: str, lifted: int | None = None, feasible: bool = True) ->
 
 
 def test_steps_record_visibility_and_the_failed_grasps_before_each_decision():
-    decided = {"branch": "grasp_target", "q_target": 0.9, "q_occlude": 0.8, "tau1": 0.3, "tau2": 0.5}
+    decided = {"branch": "grasp_target", "q_target": 0.9, "q_occlude": 0.8, "tau1": 0.3, "tau2": 0.5, "scorer": "learned"}
     script = [(_motion("grasp"), decided | {"target_visible_px": 120}),  # failed target grasp
               (_motion("move_camera", lifted=None), decided | {"target_visible_px": 0}),  # a camera move is no grasp
               (_motion("remove", lifted=3), decided | {"target_visible_px": 40}),  # lifted an occluder
@@ -56,6 +56,7 @@ def test_steps_record_visibility_and_the_failed_grasps_before_each_decision():
     _, steps = run_episode(_Constant(), _ScriptedEnv(script), 5, 0, 1)
     assert [s["failed_grasps"] for s in steps] == [0, 1, 1, 1, 1, 2]
     assert [s["target_visible_px"] for s in steps] == [120, 0, 40, 40, None, 900]
+    assert [s["scorer"] for s in steps] == ["learned"] * 4 + [""] + ["learned"]
     assert all(list(s) == list(STEP_COLUMNS) for s in steps)
 
 
