@@ -4,6 +4,8 @@ The env, perception and the runners mark their phases with `phase(name)` (or `@t
 is measured unless a `PhaseRecorder` is recording, so the marks cost one global lookup otherwise.
 Time is exclusive: a phase nested in another is the inner one's, not both; a phase opened with
 `absorb=True` keeps everything nested in it (a reset is one phase, whatever it renders inside).
+The clock is wall time by default; `recording(clock=time.process_time)` counts this process's CPU
+seconds instead, which a machine shared with other jobs disturbs far less.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ class PhaseRecorder:
     seconds: dict[str, float] = field(default_factory=lambda: defaultdict(float))
     calls: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     total: float = 0.0
+    clock: Callable[[], float] = time.perf_counter
     _stack: list[_Open] = field(default_factory=list)
 
     def shares(self) -> dict[str, float]:
@@ -49,16 +52,16 @@ _ACTIVE: PhaseRecorder | None = None
 
 
 @contextmanager
-def recording() -> Iterator[PhaseRecorder]:
-    """Record phases in this process until the block ends."""
+def recording(clock: Callable[[], float] = time.perf_counter) -> Iterator[PhaseRecorder]:
+    """Record phases in this process until the block ends, timed by `clock`."""
     global _ACTIVE
-    recorder, saved = PhaseRecorder(), _ACTIVE
+    recorder, saved = PhaseRecorder(clock=clock), _ACTIVE
     _ACTIVE = recorder
-    start = time.perf_counter()
+    start = clock()
     try:
         yield recorder
     finally:
-        recorder.total += time.perf_counter() - start
+        recorder.total += clock() - start
         _ACTIVE = saved
 
 
@@ -70,12 +73,12 @@ def phase(name: str, absorb: bool = False) -> Iterator[None]:
         yield
         return
     stack = recorder._stack  # noqa: SLF001
-    stack.append(_Open(name, time.perf_counter(), absorb))
+    stack.append(_Open(name, recorder.clock(), absorb))
     try:
         yield
     finally:
         opened = stack.pop()
-        elapsed = time.perf_counter() - opened.start
+        elapsed = recorder.clock() - opened.start
         recorder.seconds[name] += elapsed - opened.nested
         recorder.calls[name] += 1
         if stack:

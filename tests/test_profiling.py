@@ -2,26 +2,25 @@
 
 from __future__ import annotations
 
-import time
+import pytest
 
 from perception.profiling import phase, recording, timed
 
 
 def test_nested_phases_are_counted_once_and_absorbing_ones_keep_their_insides():
-    with recording() as recorder:
-        with phase("outer"):
-            time.sleep(0.03)
-            with phase("inner"):
-                time.sleep(0.02)
-        with phase("whole", absorb=True):
+    ticks = iter(range(100))
+    with recording(clock=lambda: float(next(ticks))) as recorder:  # a clock that ticks once per reading
+        with phase("outer"):  # opens at 1
+            with phase("inner"):  # 2 .. 3
+                pass
+        # outer closes at 4: 3 ticks, 1 of them the inner phase's
+        with phase("whole", absorb=True):  # 5 .. 6: the nested phase reads no clock
             with phase("hidden"):
-                time.sleep(0.01)
-    assert set(recorder.seconds) == {"outer", "inner", "whole"}
-    assert 0.025 < recorder.seconds["outer"] < 0.045  # its own 30 ms, not the inner 20 ms
-    assert 0.015 < recorder.seconds["inner"] < 0.035
-    assert recorder.seconds["whole"] >= 0.01
+                pass
+    assert dict(recorder.seconds) == {"outer": 2.0, "inner": 1.0, "whole": 1.0}
+    assert recorder.total == 7.0 and recorder.calls == {"outer": 1, "inner": 1, "whole": 1}
     shares = recorder.shares()
-    assert abs(sum(shares.values()) - 1.0) < 1e-9 and shares["other"] >= 0.0
+    assert sum(shares.values()) == pytest.approx(1.0) and shares["other"] == pytest.approx(3.0 / 7.0)
 
 
 def test_nothing_is_recorded_outside_a_recording():

@@ -66,9 +66,15 @@ def bench(
 
     if "sweep" in chosen:
         rate = benchmarks.sweep_rate(scenes=sweep_scenes)
-        figures["sweep"] = vars(rate)
+        costs = {f"{scorer}, {'warm' if warm else 'cold'}": benchmarks.episode_cost(
+            scenes=max(2, sweep_scenes // 2), warm=warm, options={"scorer": scorer})
+            for scorer in ("analytic", "learned") for warm in (False, True)}
+        figures["sweep"] = vars(rate) | {"cpu": {name: vars(cost) for name, cost in costs.items()}}
         table.add_row(f"episodes per minute, fixed-threshold, 10 objects, 2 workers ({rate.episodes} episodes)",
                       f"{rate.cold_per_minute:.0f} cold cache, {rate.warm_per_minute:.0f} warm", AIMS["sweep"])
+        table.add_row("the same on 2 free cores, from CPU s per episode (scorer, cache)",
+                      "; ".join(f"{name}: {cost.per_minute_on_two_cores:.0f} ({cost.cpu_s:.2f} s, "
+                                f"{cost.motions:.1f} motions)" for name, cost in costs.items()), AIMS["sweep"])
     if "table" in chosen:
         estimate = benchmarks.table_one_estimate(scenes=table_scenes)
         figures["table"] = {"scenes_per_count": estimate.scenes_per_count, "seconds": estimate.seconds,
@@ -83,12 +89,12 @@ def bench(
                       f"({rates[1]:.2f} / {rates[2]:.2f} steps/s)", AIMS["ppo"])
     if table.row_count:
         console.print(table)
-    profile_rows: list[tuple[str, float, int, float]] = []
+    profile_rows: list[tuple[str, float, int, float]] = []  # (phase, CPU s, calls, share)
     if "profile" in chosen:
         recorder, motions = benchmarks.profile_episodes(profile_agent, profile_objects, profile_scenes)
         shares = recorder.shares()
         profile = Table("phase", "s", "calls", "share", title=f"{profile_agent}, {profile_objects} objects, "
-                        f"{profile_scenes} episodes, {motions} motions, {recorder.total:.1f} s, cold scene cache")
+                        f"{profile_scenes} episodes, {motions} motions, {recorder.total:.1f} CPU s, cold scene cache")
         for name, share in shares.items():
             seconds = recorder.seconds.get(name, share * recorder.total)
             profile_rows.append((name, seconds, recorder.calls.get(name, 0), share))

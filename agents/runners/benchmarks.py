@@ -11,10 +11,11 @@ from __future__ import annotations
 import os
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from envs.scene_cache import CACHE_ENV
 from perception.profiling import PhaseRecorder, recording
@@ -100,19 +101,47 @@ def ppo_steps_per_second(n_envs: int, steps: int = 128, agent: str = "xpgrl", se
 
 
 def profile_episodes(agent: str = "fixed-threshold", objects: int = 15, scenes: int = 4,
-                     suite_seed: int = BENCH_SUITE_SEED) -> tuple[PhaseRecorder, int]:
-    """Phases of `scenes` episodes played in this process from a cold cache; returns (recorder, motions)."""
+                     suite_seed: int = BENCH_SUITE_SEED, options: dict[str, Any] | None = None, warm: bool = False,
+                     clock: Callable[[], float] = time.process_time) -> tuple[PhaseRecorder, int]:
+    """Phases of `scenes` episodes played in this process; returns (recorder, motions).
+
+    From a cold cache (every scene built), or `warm` (the scenes played once before, unmeasured, so
+    every one is read back). The clock is this process's CPU time by default: what an episode costs,
+    whatever else the machine runs.
+    """
     from agents.runners.evaluation import _Runner, _Setup
 
     motions = 0
     with fresh_scene_cache():
-        runner = _Runner(_Setup(agent, {}, suite_seed))
+        runner = _Runner(_Setup(agent, dict(options or {}), suite_seed))
         try:
             runner.run(objects, scenes)  # warm-up: imports, networks, first shapes (not measured)
-            with recording() as recorder:
+            for scene in range(scenes if warm else 0):
+                runner.run(objects, scene)
+            with recording(clock) as recorder:
                 for scene in range(scenes):
                     _, steps = runner.run(objects, scene)
                     motions += len(steps)
         finally:
             runner.close()
     return recorder, motions
+
+
+@dataclass(frozen=True)
+class EpisodeCost:
+    cpu_s: float
+    """CPU seconds per episode, in one process."""
+    motions: float
+    """Mean motions per episode."""
+
+    @property
+    def per_minute_on_two_cores(self) -> float:
+        """Episodes per minute two workers would play with a core each (start-up aside)."""
+        return 2 * 60.0 / self.cpu_s
+
+
+def episode_cost(agent: str = "fixed-threshold", objects: int = 10, scenes: int = 6, warm: bool = True,
+                 options: dict[str, Any] | None = None) -> EpisodeCost:
+    """CPU seconds and motions per episode of `agent` at `objects` objects (`profile_episodes`)."""
+    recorder, motions = profile_episodes(agent, objects, scenes, options=options, warm=warm)
+    return EpisodeCost(recorder.total / scenes, motions / scenes)
