@@ -77,16 +77,20 @@ def bench(
                                 f"{cost.motions:.1f} motions)" for name, cost in costs.items()), AIMS["sweep"])
     if "table" in chosen:
         estimate = benchmarks.table_one_estimate(scenes=table_scenes)
-        figures["table"] = {"scenes_per_count": estimate.scenes_per_count, "seconds": estimate.seconds,
-                            "minutes_for_table": estimate.minutes_for_table}
-        table.add_row(f"Table I sweep (1,600 episodes), 2 cores; from {table_scenes} scenes per cell",
-                      f"{estimate.minutes_for_table:.1f} min", AIMS["table"])
+        figures["table"] = {"scenes_per_count": estimate.scenes_per_count,
+                            "cpu_s": {f"{agent} {n}": s for (agent, n), s in estimate.cpu_s.items()},
+                            "minutes_on_two_cores": estimate.minutes_on_two_cores}
+        table.add_row(f"Table I sweep (1,600 episodes) on 2 free cores; CPU s of {table_scenes} scenes per cell",
+                      f"{estimate.minutes_on_two_cores:.1f} min", AIMS["table"])
     if "ppo" in chosen:
-        rates = {n: benchmarks.ppo_steps_per_second(n, steps=ppo_steps) for n in (1, 2)}
-        figures["ppo"] = {"steps_per_second": rates, "seconds_for_10000": {n: 10_000 / r for n, r in rates.items()}}
-        table.add_row(f"10,000 PPO steps of xpgrl, 1 / 2 envs; from {ppo_steps} steps",
-                      f"{10_000 / rates[1]:,.0f} / {10_000 / rates[2]:,.0f} s "
-                      f"({rates[1]:.2f} / {rates[2]:.2f} steps/s)", AIMS["ppo"])
+        rates = {n: benchmarks.ppo_rate(n, steps=ppo_steps) for n in (1, 2)}
+        figures["ppo"] = {n: vars(rate) | {"seconds_for_10000": 10_000 / rate.steps_per_second}
+                          for n, rate in rates.items()}
+        table.add_row(f"10,000 PPO steps of xpgrl, 1 / 2 envs, wall clock; from {ppo_steps} steps",
+                      f"{10_000 / rates[1].steps_per_second:,.0f} / {10_000 / rates[2].steps_per_second:,.0f} s",
+                      AIMS["ppo"])
+        table.add_row("the same, 1 env, from CPU s per step (2 envs on 2 free cores: about half)",
+                      f"{10_000 * rates[1].cpu_s_per_step:,.0f} s", AIMS["ppo"])
     if table.row_count:
         console.print(table)
     profile_rows: list[tuple[str, float, int, float]] = []  # (phase, CPU s, calls, share)

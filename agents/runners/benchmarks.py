@@ -73,31 +73,45 @@ def sweep_rate(agent: str = "fixed-threshold", objects: int = 10, scenes: int = 
 @dataclass(frozen=True)
 class TableOneEstimate:
     scenes_per_count: int
-    seconds: dict[str, float]
-    """Per method, the measured sweep's wall time (methods in TABLE_ONE_AGENTS order, sharing one cache)."""
+    cpu_s: dict[tuple[str, int], float]
+    """Per (method, object count), CPU seconds per episode; the first method builds the scenes, the others
+    read them back, as in a real sweep of the four methods over one suite."""
 
     @property
-    def minutes_for_table(self) -> float:
-        """The measured time scaled to 100 scenes per count."""
-        return sum(self.seconds.values()) * TABLE_ONE_SCENES / self.scenes_per_count / 60.0
+    def minutes_on_two_cores(self) -> float:
+        """100 scenes per count of every method on two workers with a core each (start-up aside)."""
+        return sum(self.cpu_s.values()) * TABLE_ONE_SCENES / 2 / 60.0
 
 
-def table_one_estimate(scenes: int = 2, workers: int = 2) -> TableOneEstimate:
-    """Table I's four methods at 5/10/15/20 objects on `scenes` scenes each, in the order a real sweep runs them."""
-    seconds = {}
-    with fresh_scene_cache():
-        for agent in TABLE_ONE_AGENTS:
-            seconds[agent] = _sweep_seconds(agent, TABLE_ONE_COUNTS, scenes, workers)
-    return TableOneEstimate(scenes, seconds)
+def table_one_estimate(scenes: int = 2) -> TableOneEstimate:
+    """Table I's four methods at 5/10/15/20 objects on `scenes` scenes each, by CPU seconds per episode."""
+    cpu = {}
+    for n in TABLE_ONE_COUNTS:
+        for k, agent in enumerate(TABLE_ONE_AGENTS):
+            recorder, _ = profile_episodes(agent, n, scenes, warm=k > 0)
+            cpu[(agent, n)] = recorder.total / scenes
+    return TableOneEstimate(scenes, cpu)
 
 
-def ppo_steps_per_second(n_envs: int, steps: int = 128, agent: str = "xpgrl", seed: int = 0) -> float:
-    """`xpgrl train --agent xpgrl` throughput: environment steps per second over `steps` steps, PPO updates included."""
+@dataclass(frozen=True)
+class PPORate:
+    n_envs: int
+    steps_per_second: float
+    """Wall clock, PPO updates and worker start-up included."""
+    cpu_s_per_step: float | None
+    """This process's CPU seconds per step (one env in this process; None for worker processes)."""
+
+
+def ppo_rate(n_envs: int, steps: int = 128, agent: str = "xpgrl", seed: int = 0) -> PPORate:
+    """`xpgrl train --agent xpgrl` throughput over `steps` environment steps."""
     from agents.runners.training import train
 
+    cpu = time.process_time()
     with tempfile.TemporaryDirectory(prefix="xpgrl-bench-train-") as out:
         result = train(agent, steps, seed, Path(out) / "run", n_envs=n_envs, checkpoint_every=10 * steps)
-    return (result.steps_done - result.resumed_from) / result.wall_time_s
+    trained = result.steps_done - result.resumed_from
+    return PPORate(n_envs, trained / result.wall_time_s,
+                   (time.process_time() - cpu) / trained if n_envs == 1 else None)
 
 
 def profile_episodes(agent: str = "fixed-threshold", objects: int = 15, scenes: int = 4,
