@@ -1,7 +1,8 @@
 """Step-cost benchmark: milliseconds per env step against one TinyRenderer frame of the same scene.
 
-Ratios measured in one run are what to compare (machines are shared and noisy); absolute
-milliseconds are reported for orientation only.
+Times are this process's CPU time (`time.process_time`; the env, PyBullet and open3d run on one
+thread here), which a machine shared with other jobs disturbs far less than the wall clock. Ratios
+measured in one run are what to compare; absolute milliseconds are for orientation only.
 """
 
 from __future__ import annotations
@@ -39,20 +40,20 @@ def measure(num_objects: int, scenes: int = 3, steps: int = 6, seed: int = 0) ->
     step_t, obs_t, tiny_t, reset_t = [], [], [], []
     try:
         for scene in range(scenes):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             env.reset(seed=seed, options={"scene_index": scene})
-            reset_t.append(time.perf_counter() - t0)
+            reset_t.append(time.process_time() - t0)
             for _ in range(3):
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 tiny_render(env.world.sim, env.world.view_pose, env.intrinsics)
-                tiny_t.append(time.perf_counter() - t0)
-                t0 = time.perf_counter()
+                tiny_t.append(time.process_time() - t0)
+                t0 = time.process_time()
                 env.world.observe()
-                obs_t.append(time.perf_counter() - t0)
+                obs_t.append(time.process_time() - t0)
             for _ in range(steps):
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-                step_t.append(time.perf_counter() - t0)
+                step_t.append(time.process_time() - t0)
                 if terminated or truncated:
                     break
     finally:
