@@ -39,6 +39,13 @@ A checkpoint records the scorer it was trained with and keeps it (`agents.thresh
 FEATURES: tuple[str, ...] = ("antipodal", "width_margin", "pad_overlap", "clearance", "verticality",
                              "visible_support", "height", "burden")
 """Score features, all in [0, 1], in the order of `ScoreModel.weights`."""
+FUNNEL_STAGES: tuple[str, ...] = ("points", "sampled", "fitted", "shortlisted", "clear_of_obstacles_ahead",
+                                  "clear_of_table", "not_on_a_wedge", "fingers_free", "palm_free")
+"""`GraspDetector.funnel`'s stages: the object's fitted points, then the candidates sampled, fitted (narrow
+enough, with points between the pads), shortlisted, whose pads reach the object past what lies ahead of
+the fingertips, and also above the table, that do not close on a wedge, whose fingers and swept palm
+meet nothing. Each stage counts the survivors of the previous ones (`clear_of_obstacles_ahead` ignores the
+table, `clear_of_table` adds it)."""
 
 
 @dataclass(frozen=True)
@@ -173,14 +180,10 @@ class GraspDetector:
         it stops the fingertips before the pads reach the object: removing it may free that grasp.
         """
         object_stride = scaled_stride(frame, self.object_stride)
-        scene_stride = scaled_stride(frame, self.scene_stride)
         objects = object_clouds(frame, object_stride)
         if not objects or (only is not None and not any(label in objects for label in only)):
             return [], {}  # nothing to grasp (NBV scores many virtual views with no target in sight)
-        scene_pts, scene_labels = back_project(frame, scene_stride)
-        # The table is checked analytically (min_hand_z), so its points need not be tested.
-        keep = (scene_labels != BACKGROUND_ID) | (scene_pts[:, 2] > self.table_z)
-        scene_pts, scene_labels = scene_pts[keep], scene_labels[keep]
+        scene_pts, scene_labels = self._collision_cloud(frame)
         support = visible_support(frame, object_stride, self.occlusion_depth_tol)
         burden = burden_by_object(resting_on(objects, self.footprint_cell, self.rest_rise))
         grasps: list[Grasp] = []
@@ -191,7 +194,7 @@ class GraspDetector:
             context = _ObjectContext(label=label, points=pts, scene_points=scene_pts,
                                      scene_labels=scene_labels, visible_support=support.get(label, 0.0),
                                      burden=burden.get(label, 0.0))
-            found, blockers[label] = self._object_grasps(context, gripper)
+            found, blockers[label], _ = self._object_grasps(context, gripper)
             grasps.extend(found)
         if self.scorer != "analytic" and grasps:
             with phase("grasp scoring (learned model)"):
@@ -201,19 +204,41 @@ class GraspDetector:
         grasps.sort(key=lambda g: g.score, reverse=True)
         return grasps, blockers
 
-    def _object_grasps(self, obj: _ObjectContext, gripper: GripperGeometry) -> tuple[list[Grasp], set[int]]:
-        """Sample, fit, reject and score the candidates on one object; also the objects that rejected some."""
+    def funnel(self, frame: Frame, object_id: int, gripper: GripperGeometry = PANDA_HAND) -> dict[str, int]:
+        """How many of one object's candidates survive each stage (`FUNNEL_STAGES`): why it has none."""
+        pts = object_clouds(frame, scaled_stride(frame, self.object_stride)).get(object_id)
+        counts = dict.fromkeys(FUNNEL_STAGES, 0)
+        counts["points"] = 0 if pts is None else len(pts)
+        if pts is None or len(pts) < self.min_object_points:
+            return counts
+        scene_pts, scene_labels = self._collision_cloud(frame)
+        context = _ObjectContext(label=object_id, points=pts, scene_points=scene_pts, scene_labels=scene_labels,
+                                 visible_support=0.0, burden=0.0)
+        return {**counts, **self._object_grasps(context, gripper)[2]}
+
+    def _collision_cloud(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        """Scene points and labels the hand is tested against (the table's are left to min_hand_z)."""
+        scene_pts, scene_labels = back_project(frame, scaled_stride(frame, self.scene_stride))
+        keep = (scene_labels != BACKGROUND_ID) | (scene_pts[:, 2] > self.table_z)
+        return scene_pts[keep], scene_labels[keep]
+
+    def _object_grasps(self, obj: _ObjectContext,
+                       gripper: GripperGeometry) -> tuple[list[Grasp], set[int], dict[str, int]]:
+        """Sample, fit, reject and score the candidates on one object; also the objects that rejected
+        some, and the survivors of each stage (`FUNNEL_STAGES`)."""
         centre = obj.points.mean(axis=0)
         rot, frac = self._candidate_rotations(obj.points[:, :2] - centre[:2])
+        funnel = {"points": len(obj.points), "sampled": len(rot)}
         fit = _fit_to_object(obj.points - centre, rot, frac, gripper, self.width_margin, self.contact_band)
         if fit is None:
-            return [], set()
+            return [], set(), funnel
+        funnel["fitted"] = len(fit.index)
         fit = fit.take(self._shortlist(fit, rot, gripper))
         rot = rot[fit.index]
         radius = float(np.linalg.norm(obj.points[:, :2] - centre[:2], axis=1).max())
-        hand, blockers = self._place_and_check(obj, centre, radius, rot, fit, gripper)
+        hand, blockers = self._place_and_check(obj, centre, radius, rot, fit, gripper, funnel)
         if hand is None:
-            return [], blockers
+            return [], blockers, funnel
         features = self._features(obj, fit, hand, gripper)
         scores = self.score_model(features)
         grasps = []
@@ -227,7 +252,7 @@ class GraspDetector:
                        "object_extent": float(fit.extent[c]), "tilt_deg": tilt_degrees(rot[c])}
             grasps.append(Grasp(pose=pose, width=float(fit.width[c]), score=float(scores[k]),
                                 object_id=obj.label, details=details))
-        return grasps, blockers
+        return grasps, blockers, funnel
 
     def _candidate_rotations(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(C, 3, 3) grasp orientations (columns x, y, z) and (C,) lateral offset fractions."""
@@ -247,9 +272,10 @@ class GraspDetector:
         return np.stack([x, y, z], axis=2), np.tile(fractions, self.closing_angles)
 
     def _place_and_check(self, obj: _ObjectContext, centre: np.ndarray, radius: float, rot: np.ndarray,
-                         fit: _Fit, gripper: GripperGeometry) -> tuple[_Placement | None, set[int]]:
+                         fit: _Fit, gripper: GripperGeometry,
+                         funnel: dict[str, int]) -> tuple[_Placement | None, set[int]]:
         """TCP depth per fitted candidate, then the collision and table tests (None if all fail), and
-        the ids of the other objects that made a candidate fail."""
+        the ids of the other objects that made a candidate fail; each stage's survivors go in `funnel`."""
         t, fd, fl = gripper.finger_thickness, gripper.finger_depth, gripper.finger_length
         d_xy = np.linalg.norm(obj.scene_points[:, :2] - centre[:2], axis=1)
         near = d_xy <= radius + self.crop_margin
@@ -274,8 +300,10 @@ class GraspDetector:
         # TCP: min(depth / 2, grasp_depth) below the first surface, tips kept clear of the support.
         depth = np.minimum((z_support - fit.z_first) / 2, self.grasp_depth)
         z_tcp = np.minimum(fit.z_first + depth, z_obstacle - self.tip_margin - gripper.tcp_from_tip)
+        table_free = z_tcp
         z_tcp = np.minimum(z_tcp, self._table_limit(centre, rot, fit, gripper))
         pads_reach = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
+        reach_above_table = self._pad_contact(gripper, fit.z_first, z_support, table_free) >= self.min_pad_contact
         wedge = self._closes_on_a_wedge(obj.points - centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
         reaches = pads_reach & ~wedge
 
@@ -286,6 +314,9 @@ class GraspDetector:
         in_fingers = _column_hits(in_x, ys - fit.y_off[:, None], zs - finger_zc[:, None],
                                   near_pts[:, 2] + centre[2], rot, fd / 2 + m, fl / 2 + m)
         index = np.flatnonzero(reaches & ~in_fingers.any(axis=1))
+        funnel.update(shortlisted=len(rot), clear_of_obstacles_ahead=int(reach_above_table.sum()),
+                      clear_of_table=int(pads_reach.sum()), not_on_a_wedge=int(reaches.sum()),
+                      fingers_free=index.size)
         # What stopped the tips short of the object, or is in a finger's way.
         stopper = ahead_z.argmin(axis=1)
         short = ~pads_reach & (z_obstacle < z_table)
@@ -295,6 +326,7 @@ class GraspDetector:
                                                     fit.y_off[index], z_tcp[index], gripper)
             index = index[~palm_hit]
             blocking |= palm_labels
+        funnel["palm_free"] = index.size
         blockers = blocking - {obj.label, BACKGROUND_ID}
         if index.size == 0:
             return None, blockers
