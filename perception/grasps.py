@@ -118,8 +118,9 @@ class GraspDetector:
     """Approach tilts about the closing axis; each is sampled both ways at the central offset."""
     width_margin: float = 0.005
     """Clearance added on each side of the object's extent to get the opening."""
-    grasp_depth: float = 0.02
-    """Deepest TCP below the object's first surface (capped at half the object's depth)."""
+    grasp_depths: tuple[float, ...] = (0.02,)
+    """TCP depths below the object's first surface (each capped at half the object's depth), tried in
+    turn: a candidate whose fingers or palm would meet something at one is tried at the next."""
     tip_margin: float = 0.005
     """Gap kept between the fingertips and whatever lies ahead of them."""
     min_hand_z: float = 0.005
@@ -275,7 +276,10 @@ class GraspDetector:
                          fit: _Fit, gripper: GripperGeometry,
                          funnel: dict[str, int]) -> tuple[_Placement | None, set[int]]:
         """TCP depth per fitted candidate, then the collision and table tests (None if all fail), and
-        the ids of the other objects that made a candidate fail; each stage's survivors go in `funnel`."""
+        the ids of the other objects that made a candidate fail; each stage's survivors go in `funnel`.
+
+        Each depth of `grasp_depths` is tried in turn on the candidates that failed at the deeper ones.
+        """
         t, fd, fl = gripper.finger_thickness, gripper.finger_depth, gripper.finger_length
         d_xy = np.linalg.norm(obj.scene_points[:, :2] - centre[:2], axis=1)
         near = d_xy <= radius + self.crop_margin
@@ -297,50 +301,60 @@ class GraspDetector:
                                      + rot[:, 2, 2] * fit.z_first)
         z_table = fit.z_first + first_world_z / np.maximum(down, 1e-6)
         z_support = np.minimum(z_obstacle, z_table)
-        # TCP: min(depth / 2, grasp_depth) below the first surface, tips kept clear of the support.
-        depth = np.minimum((z_support - fit.z_first) / 2, self.grasp_depth)
-        z_tcp = np.minimum(fit.z_first + depth, z_obstacle - self.tip_margin - gripper.tcp_from_tip)
-        table_free = z_tcp
-        z_tcp = np.minimum(z_tcp, self._table_limit(centre, rot, fit, gripper))
-        pads_reach = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
-        reach_above_table = self._pad_contact(gripper, fit.z_first, z_support, table_free) >= self.min_pad_contact
-        wedge = self._closes_on_a_wedge(obj.points - centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
-        reaches = pads_reach & ~wedge
-
-        # Fingers at the final pose must meet no point, nor the solid assumed below it down to the
-        # table (the hidden body of a box whose top is seen); the palm, swept back, no point.
-        finger_zc = z_tcp + gripper.tcp_from_tip - fl / 2
-        off_z = np.abs(zs - finger_zc[:, None])
-        in_fingers = _column_hits(in_x, ys - fit.y_off[:, None], zs - finger_zc[:, None],
-                                  near_pts[:, 2] + centre[2], rot, fd / 2 + m, fl / 2 + m)
-        index = np.flatnonzero(reaches & ~in_fingers.any(axis=1))
-        funnel.update(shortlisted=len(rot), clear_of_obstacles_ahead=int(reach_above_table.sum()),
-                      clear_of_table=int(pads_reach.sum()), not_on_a_wedge=int(reaches.sum()),
-                      fingers_free=index.size)
-        # What stopped the tips short of the object, or is in a finger's way.
-        stopper = ahead_z.argmin(axis=1)
-        short = ~pads_reach & (z_obstacle < z_table)
-        blocking = set(near_labels[stopper[short]].tolist()) | set(near_labels[in_fingers.any(axis=0)].tolist())
-        if index.size:
-            palm_hit, palm_labels = self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
-                                                    fit.y_off[index], z_tcp[index], gripper)
-            index = index[~palm_hit]
-            blocking |= palm_labels
-        funnel["palm_free"] = index.size
+        table_limit = self._table_limit(centre, rot, fit, gripper)
+        # What stopped the tips short of the object (whatever the depth, the tips stop there).
+        stopper = near_labels[ahead_z.argmin(axis=1)]
+        passed = np.zeros(len(rot), dtype=bool)
+        z_final = np.full(len(rot), np.nan)
+        stages = {stage: np.zeros(len(rot), dtype=bool) for stage in FUNNEL_STAGES[4:-1]}
+        blocking: set[int] = set()
+        for grasp_depth in self.grasp_depths:
+            # TCP: min(depth / 2, grasp_depth) below the first surface, tips kept clear of the support.
+            depth = np.minimum((z_support - fit.z_first) / 2, grasp_depth)
+            table_free = np.minimum(fit.z_first + depth, z_obstacle - self.tip_margin - gripper.tcp_from_tip)
+            z_tcp = np.minimum(table_free, table_limit)
+            pads_reach = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
+            reach_above_table = self._pad_contact(gripper, fit.z_first, z_support, table_free) >= self.min_pad_contact
+            wedge = self._closes_on_a_wedge(obj.points - centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
+            reaches = pads_reach & ~wedge & ~passed
+            # Fingers at the final pose must meet no point, nor the solid assumed below it down to the
+            # table (the hidden body of a box whose top is seen); the palm, swept back, no point.
+            finger_zc = z_tcp + gripper.tcp_from_tip - fl / 2
+            in_fingers = _column_hits(in_x, ys - fit.y_off[:, None], zs - finger_zc[:, None],
+                                      near_pts[:, 2] + centre[2], rot, fd / 2 + m, fl / 2 + m)
+            fingers_free = reaches & ~in_fingers.any(axis=1)
+            short = ~pads_reach & ~passed & (z_obstacle < z_table)
+            blocking |= set(stopper[short].tolist()) | set(near_labels[in_fingers[~passed].any(axis=0)].tolist())
+            clear = fingers_free.copy()
+            index = np.flatnonzero(fingers_free)
+            if index.size:
+                palm_hit, palm_labels = self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
+                                                        fit.y_off[index], z_tcp[index], gripper)
+                clear[index[palm_hit]] = False
+                blocking |= palm_labels
+            for stage, survivors in zip(stages, (reach_above_table, pads_reach, reaches, fingers_free)):
+                stages[stage] |= survivors
+            z_final[clear] = z_tcp[clear]
+            passed |= clear
+        funnel.update(shortlisted=len(rot), palm_free=int(passed.sum()),
+                      **{stage: int(mask.sum()) for stage, mask in stages.items()})
         blockers = blocking - {obj.label, BACKGROUND_ID}
+        index = np.flatnonzero(passed)
         if index.size == 0:
             return None, blockers
 
-        # Clearance: distance from the fingers to the nearest point of another object.
+        # Clearance: distance from the fingers at their final depth to the nearest point of another object.
+        finger_zc = z_final[index] + gripper.tcp_from_tip - fl / 2
         other = (near_labels != obj.label) & (near_labels != BACKGROUND_ID)
         if other.any():
-            ox, oy, oz = (a[np.ix_(index, np.flatnonzero(other))] for a in (off_x, off_y, off_z))
+            ox, oy = (a[np.ix_(index, np.flatnonzero(other))] for a in (off_x, off_y))
+            oz = np.abs(zs[np.ix_(index, np.flatnonzero(other))] - finger_zc[:, None])
             gap2 = (np.maximum(ox - t / 2, 0) ** 2 + np.maximum(oy - fd / 2, 0) ** 2
                     + np.maximum(oz - fl / 2, 0) ** 2)
             gap = np.sqrt(gap2.min(axis=1))
         else:
             gap = np.full(index.size, np.inf)
-        return _Placement(index=index, z_tcp=z_tcp[index], z_support=z_support[index],
+        return _Placement(index=index, z_tcp=z_final[index], z_support=z_support[index],
                           finger_gap=gap, down=down[index]), blockers
 
     def _closes_on_a_wedge(self, points: np.ndarray, rot: np.ndarray, fit: _Fit, z_tip: np.ndarray,
