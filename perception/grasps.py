@@ -108,17 +108,23 @@ class GraspDetector:
     """Pixel stride of the collision cloud, likewise (about 4 mm at 0.6 m; a finger is 12 mm thick)."""
     min_object_points: int = 12
     """Objects with fewer fitted points (slivers) get no candidates."""
-    max_candidates_per_object: int = 16
-    """Fits per object that go on to the collision tests, best contact geometry first."""
-    closing_angles: int = 6
-    """Closing-axis directions per object, evenly spread over 180 degrees from a principal axis."""
+    max_candidates_per_object: int = 64
+    """Fits per object that go on to the collision tests, best contact geometry first. On a round
+    footprint every fit looks alike, so a short list would drop whole closing angles and tilts before
+    knowing which of them the neighbours leave free."""
+    max_grasps_per_object: int = 16
+    """Collision-free candidates kept per object, best analytic score first (the learned scorer
+    builds a patch for each one it scores)."""
+    closing_angles: int = 12
+    """Closing-axis directions per object, evenly spread over 180 degrees from a principal axis
+    (every 15 degrees: in clutter the gap the palm needs is often narrower than 30 degrees)."""
     lateral_offsets: tuple[float, ...] = (0.0, -0.4, 0.4)
     """Top-grasp TCP offsets along the finger-depth axis, as fractions of the object's half-extent."""
     tilts: tuple[float, ...] = (30.0,)
     """Approach tilts about the closing axis; each is sampled both ways at the central offset."""
     width_margin: float = 0.005
     """Clearance added on each side of the object's extent to get the opening."""
-    grasp_depths: tuple[float, ...] = (0.02,)
+    grasp_depths: tuple[float, ...] = (0.02, 0.01)
     """TCP depths below the object's first surface (each capped at half the object's depth), tried in
     turn: a candidate whose fingers or palm would meet something at one is tried at the next."""
     tip_margin: float = 0.005
@@ -130,7 +136,8 @@ class GraspDetector:
     approach_distance: float = PREGRASP_DISTANCE
     """How far back along the approach the palm's sweep is checked: the simulator's pre-grasp distance."""
     collision_margin: float = 0.003
-    """Hand boxes are inflated by this in the collision tests, to cover the gaps between cloud points."""
+    """Hand boxes are inflated by this in the collision tests, to cover the gaps between cloud points
+    (a hidden side is only known from the edge points of the top above it, up to a stride inside)."""
     crop_margin: float = 0.06
     """Scene points within the object's radius plus this are tested against fingers and pads."""
     palm_crop_margin: float = 0.12
@@ -243,7 +250,7 @@ class GraspDetector:
         features = self._features(obj, fit, hand, gripper)
         scores = self.score_model(features)
         grasps = []
-        for k in range(len(hand.index)):
+        for k in np.argsort(-scores, kind="stable")[:self.max_grasps_per_object]:
             c = hand.index[k]
             pose = np.eye(4)
             pose[:3, :3] = rot[c]

@@ -39,6 +39,13 @@ def _cylinder(label: int, radius: float, height: float, x: float, y: float) -> M
     return MeshInstance(vertices, np.asarray(mesh.triangles), label=label, color=(0.3, 0.6, 0.3))
 
 
+def _sphere(label: int, radius: float, x: float, y: float) -> MeshInstance:
+    """A ball resting on the table."""
+    mesh = o3d.geometry.TriangleMesh.create_sphere(radius=radius, resolution=30)
+    return MeshInstance(np.asarray(mesh.vertices) + [x, y, radius], np.asarray(mesh.triangles), label=label,
+                        color=(0.9, 0.9, 0.8))
+
+
 TABLE = _box(0, (1.0, 1.0, 0.05), 0.0, 0.0, -0.05)
 EYE = np.array([0.3, 0.1, 0.45])
 
@@ -82,11 +89,18 @@ def test_lone_box_top_grasp() -> None:
 def test_low_resolution_view_gives_the_same_grasp() -> None:
     # NBV scores 160x120 virtual views: strides scale with the lens, so the answer barely moves.
     box = _box(1, (0.05, 0.05, 0.05), 0.0, 0.0)
-    full = detect_grasps(_view([box]))[0]
+    full = detect_grasps(_view([box]))
     small = render([TABLE, box], REALSENSE_D435.scaled(160, 120), look_at(EYE, np.zeros(3)), target_id=1)
     low = detect_grasps(small)
-    assert low and low[0].score > 0.7 and abs(low[0].score - full.score) < 0.15
-    assert np.linalg.norm(low[0].position - full.position) < 0.01
+    assert low and low[0].score > 0.7
+    # Several grasps on a lone cube score within 0.02 of each other, so compare the low-resolution
+    # best with the full view's grasps of its orientation (up to one 15 degree closing-angle step:
+    # the footprint's axes come from fewer points), not with whichever won the near tie.
+    same = [g for g in full
+            if g.approach @ low[0].approach > 0.98 and abs(g.closing_axis @ low[0].closing_axis) > 0.96]
+    assert same
+    twin = min(same, key=lambda g: float(np.linalg.norm(g.position - low[0].position)))
+    assert np.linalg.norm(low[0].position - twin.position) < 0.01 and abs(low[0].score - twin.score) < 0.15
 
 
 def test_cylinder_is_graspable() -> None:
@@ -113,9 +127,9 @@ def test_narrow_gap_is_rejected() -> None:
     assert {g.object_id for g in grasps} == {1, 2}
     for g in grasps:
         assert not _inside(_finger_samples(g), boxes)
-    # The surviving top grasps close along y (across a cube), never across the gap.
+    # The surviving top grasps close within 60 degrees of y (across a cube), never across the gap.
     tops = [g for g in grasps if g.approach[2] < -0.95]
-    assert tops and all(abs(g.closing_axis[0]) < 0.5 for g in tops)
+    assert tops and all(abs(g.closing_axis[0]) < 0.5 + 1e-3 for g in tops)
 
 
 def test_tall_neighbour_blocks_fingers_and_palm() -> None:
@@ -129,6 +143,28 @@ def test_tall_neighbour_blocks_fingers_and_palm() -> None:
     for g in on_target:
         assert not _inside(_finger_samples(g, palm=True), boxes)
         assert abs(g.closing_axis[0]) < 0.9
+
+
+def test_small_ball_among_taller_neighbours_is_grasped_shallower() -> None:
+    # A golf ball (4.3 cm) ringed by 6.2 cm boxes 6.5 cm away: with the TCP 2 cm below its top the
+    # 20 cm palm meets a box at every closing angle; 1 cm below, the palm clears them and the pads
+    # still reach past the equator.
+    ring = [_box(2 + k, (0.03, 0.03, 0.062), 0.065 * np.cos(a), 0.065 * np.sin(a))
+            for k, a in enumerate(np.radians([0.0, 90.0, 180.0, 270.0]))]
+    boxes: list[Box] = [((0.065 * np.cos(a), 0.065 * np.sin(a), 0.031), (0.03, 0.03, 0.062))
+                        for a in np.radians([0.0, 90.0, 180.0, 270.0])]
+    frame = _view([_sphere(1, 0.0215, 0.0, 0.0), *ring], eye=np.array([0.25, 0.1, 0.5]))
+
+    def full_pad_grasps(detector: GraspDetector) -> list[Grasp]:
+        return [g for g in detector.detect(frame, only=(1,)) if g.details["features"]["pad_overlap"] > 0.5]
+
+    assert not full_pad_grasps(dataclasses.replace(GraspDetector(scorer="analytic"), grasp_depths=(0.02,)))
+    grasps = full_pad_grasps(GraspDetector(scorer="analytic"))
+    assert grasps
+    for g in grasps:
+        assert not _inside(_finger_samples(g, palm=True), boxes)
+        tips = g.position[2] - PANDA_HAND.tcp_from_tip  # top grasps: the fingertips are below the TCP
+        assert g.approach[2] < -0.85 and 0.0 < tips < 0.0215  # the pads span the ball's equator
 
 
 def test_covered_target() -> None:
