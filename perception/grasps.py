@@ -6,9 +6,10 @@ principal axes. Each candidate is fitted to the object's back-projected points i
 frame (see `perception.grasp_types`): the opening from the object's extent across the closing axis,
 the TCP depth from the first surface and the first thing ahead of the fingertips (the hand is
 raised rather than put below z = min_hand_z). Candidates that are too wide, whose pads would close
-above the object, or whose fingers or swept palm meet the visible scene are rejected; the rest are
-scored by `ScoreModel`, a logistic model over features in [0, 1] that predict whether the lift
-succeeds. The table is the plane z = 0; its points are not tested one by one.
+above the object, or whose fingers or swept palm meet the visible scene are rejected, unless a
+shallower TCP (`grasp_depths`) clears them: a small object among taller ones is often graspable only
+with the palm kept high. The rest are scored by `ScoreModel`, a logistic model over features in
+[0, 1] that predict whether the lift succeeds. The table is the plane z = 0; its points are not tested one by one.
 
 Hidden geometry is filled in with the usual single-view assumption: what lies below a visible
 point, down to the table, is solid (so fingers cannot pass under the seen top of a box), and an
@@ -44,8 +45,8 @@ FUNNEL_STAGES: tuple[str, ...] = ("points", "sampled", "fitted", "shortlisted", 
 """`GraspDetector.funnel`'s stages: the object's fitted points, then the candidates sampled, fitted (narrow
 enough, with points between the pads), shortlisted, whose pads reach the object past what lies ahead of
 the fingertips, and also above the table, that do not close on a wedge, whose fingers and swept palm
-meet nothing. Each stage counts the survivors of the previous ones (`clear_of_obstacles_ahead` ignores the
-table, `clear_of_table` adds it)."""
+meet nothing. Each stage counts the survivors of the previous ones, at any of `grasp_depths`
+(`clear_of_obstacles_ahead` ignores the table, `clear_of_table` adds it)."""
 
 
 @dataclass(frozen=True)
