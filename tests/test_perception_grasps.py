@@ -10,7 +10,7 @@ import pytest
 
 from perception.frame import REALSENSE_D435, Frame, look_at
 from perception.grasp_types import PANDA_HAND, Grasp
-from perception.grasps import FEATURES, GraspDetector, ScoreModel, detect_grasps, object_clouds, resting_on
+from perception.grasps import FEATURES, FUNNEL_STAGES, GraspDetector, ScoreModel, detect_grasps, object_clouds, resting_on
 from perception.occlusion import (
     CROWDS,
     RESTS_ON,
@@ -165,6 +165,23 @@ def test_small_ball_among_taller_neighbours_is_grasped_shallower() -> None:
         assert not _inside(_finger_samples(g, palm=True), boxes)
         tips = g.position[2] - PANDA_HAND.tcp_from_tip  # top grasps: the fingertips are below the TCP
         assert g.approach[2] < -0.85 and 0.0 < tips < 0.0215  # the pads span the ball's equator
+
+
+def test_funnel_says_which_test_left_no_candidate() -> None:
+    # The ball ringed by boxes, tried at one depth: most fits keep their fingers clear and the palm
+    # rejects most of those; the funnel only shrinks stage by stage and ends with what `detect` returns.
+    ring = [_box(2 + k, (0.03, 0.03, 0.062), 0.065 * np.cos(a), 0.065 * np.sin(a))
+            for k, a in enumerate(np.radians([0.0, 90.0, 180.0, 270.0]))]
+    frame = _view([_sphere(1, 0.0215, 0.0, 0.0), *ring], eye=np.array([0.25, 0.1, 0.5]))
+    detector = dataclasses.replace(GraspDetector(scorer="analytic"), grasp_depths=(0.02,))
+    funnel = detector.funnel(frame, 1)
+    assert list(funnel) == list(FUNNEL_STAGES)
+    assert funnel["points"] == len(object_clouds(frame, 3)[1])
+    counts = list(funnel.values())[1:]
+    assert all(a >= b for a, b in zip(counts, counts[1:]))
+    assert funnel["fingers_free"] >= funnel["fitted"] / 2 and funnel["palm_free"] < funnel["fingers_free"] / 4
+    assert funnel["palm_free"] == len(detector.detect(frame, only=(1,)))
+    assert set(detector.funnel(frame, 99).values()) == {0}  # not in view
 
 
 def test_covered_target() -> None:
