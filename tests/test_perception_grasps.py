@@ -46,6 +46,14 @@ def _sphere(label: int, radius: float, x: float, y: float) -> MeshInstance:
                         color=(0.9, 0.9, 0.8))
 
 
+def _lying_can(label: int, radius: float, length: float, x: float, y: float) -> MeshInstance:
+    """A cylinder lying on its side, its axis along y."""
+    mesh = o3d.geometry.TriangleMesh.create_cylinder(radius=radius, height=length, resolution=40)
+    axis_to_y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    vertices = np.asarray(mesh.vertices) @ axis_to_y.T + [x, y, radius]
+    return MeshInstance(vertices, np.asarray(mesh.triangles), label=label, color=(0.9, 0.5, 0.4))
+
+
 TABLE = _box(0, (1.0, 1.0, 0.05), 0.0, 0.0, -0.05)
 EYE = np.array([0.3, 0.1, 0.45])
 
@@ -165,6 +173,22 @@ def test_small_ball_among_taller_neighbours_is_grasped_shallower() -> None:
         assert not _inside(_finger_samples(g, palm=True), boxes)
         tips = g.position[2] - PANDA_HAND.tcp_from_tip  # top grasps: the fingertips are below the TCP
         assert g.approach[2] < -0.85 and 0.0 < tips < 0.0215  # the pads span the ball's equator
+
+
+def test_soup_can_on_its_side_beside_a_taller_box() -> None:
+    # A tomato soup can (67 x 102 mm) lying along y, 2 cm from an 8 cm box along its length: only
+    # closing axes across the can fit in the hand, and with the TCP 2 cm below the can's top the palm
+    # met the box at every one of them; 1 cm below, it clears the box.
+    box_x = -(0.0335 + 0.02 + 0.03)
+    frame = _view([_lying_can(1, 0.0335, 0.1016, 0.0, 0.0), _box(2, (0.06, 0.2, 0.08), box_x, 0.0)])
+    before = dataclasses.replace(GraspDetector(scorer="analytic"), grasp_depths=(0.02,), closing_angles=6,
+                                 max_candidates_per_object=16)
+    assert not before.detect(frame, only=(1,))
+    grasps = GraspDetector(scorer="analytic").detect(frame, only=(1,))
+    assert grasps
+    for g in grasps:
+        assert not _inside(_finger_samples(g, palm=True), [((box_x, 0.0, 0.04), (0.06, 0.2, 0.08))])
+        assert abs(g.closing_axis[1]) < 0.5 and g.width <= PANDA_HAND.max_width  # across the can
 
 
 def test_funnel_says_which_test_left_no_candidate() -> None:
