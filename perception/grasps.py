@@ -6,9 +6,10 @@ principal axes. Each candidate is fitted to the object's back-projected points i
 frame (see `perception.grasp_types`): the opening from the object's extent across the closing axis,
 the TCP depth from the first surface and the first thing ahead of the fingertips (the hand is
 raised rather than put below z = min_hand_z). Candidates that are too wide, whose pads would close
-above the object, or whose fingers or swept palm meet the visible scene are rejected; the rest are
-scored by `ScoreModel`, a logistic model over features in [0, 1] that predict whether the lift
-succeeds. The table is the plane z = 0; its points are not tested one by one.
+above the object, or whose fingers or swept palm meet the visible scene are rejected, unless a
+shallower TCP (`grasp_depths`) clears them: a small object among taller ones is often graspable only
+with the palm kept high. The rest are scored by `ScoreModel`, a logistic model over features in
+[0, 1] that predict whether the lift succeeds. The table is the plane z = 0; its points are not tested one by one.
 
 Hidden geometry is filled in with the usual single-view assumption: what lies below a visible
 point, down to the table, is solid (so fingers cannot pass under the seen top of a box), and an
@@ -39,6 +40,13 @@ A checkpoint records the scorer it was trained with and keeps it (`agents.thresh
 FEATURES: tuple[str, ...] = ("antipodal", "width_margin", "pad_overlap", "clearance", "verticality",
                              "visible_support", "height", "burden")
 """Score features, all in [0, 1], in the order of `ScoreModel.weights`."""
+FUNNEL_STAGES: tuple[str, ...] = ("points", "sampled", "fitted", "shortlisted", "clear_of_obstacles_ahead",
+                                  "clear_of_table", "not_on_a_wedge", "fingers_free", "palm_free")
+"""`GraspDetector.funnel`'s stages: the object's fitted points, then the candidates sampled, fitted (narrow
+enough, with points between the pads), shortlisted, whose pads reach the object past what lies ahead of
+the fingertips, and also above the table, that do not close on a wedge, whose fingers and swept palm
+meet nothing. Each stage counts the survivors of the previous ones, at any of `grasp_depths`
+(`clear_of_obstacles_ahead` ignores the table, `clear_of_table` adds it)."""
 
 
 @dataclass(frozen=True)
@@ -101,18 +109,25 @@ class GraspDetector:
     """Pixel stride of the collision cloud, likewise (about 4 mm at 0.6 m; a finger is 12 mm thick)."""
     min_object_points: int = 12
     """Objects with fewer fitted points (slivers) get no candidates."""
-    max_candidates_per_object: int = 16
-    """Fits per object that go on to the collision tests, best contact geometry first."""
-    closing_angles: int = 6
-    """Closing-axis directions per object, evenly spread over 180 degrees from a principal axis."""
+    max_candidates_per_object: int = 64
+    """Fits per object that go on to the collision tests, best contact geometry first. On a round
+    footprint every fit looks alike, so a short list would drop whole closing angles and tilts before
+    knowing which of them the neighbours leave free."""
+    max_grasps_per_object: int = 16
+    """Collision-free candidates kept per object, best analytic score first (the learned scorer
+    builds a patch for each one it scores)."""
+    closing_angles: int = 12
+    """Closing-axis directions per object, evenly spread over 180 degrees from a principal axis
+    (every 15 degrees: in clutter the gap the palm needs is often narrower than 30 degrees)."""
     lateral_offsets: tuple[float, ...] = (0.0, -0.4, 0.4)
     """Top-grasp TCP offsets along the finger-depth axis, as fractions of the object's half-extent."""
     tilts: tuple[float, ...] = (30.0,)
     """Approach tilts about the closing axis; each is sampled both ways at the central offset."""
     width_margin: float = 0.005
     """Clearance added on each side of the object's extent to get the opening."""
-    grasp_depth: float = 0.02
-    """Deepest TCP below the object's first surface (capped at half the object's depth)."""
+    grasp_depths: tuple[float, ...] = (0.02, 0.01)
+    """TCP depths below the object's first surface (each capped at half the object's depth), tried in
+    turn: a candidate whose fingers or palm would meet something at one is tried at the next."""
     tip_margin: float = 0.005
     """Gap kept between the fingertips and whatever lies ahead of them."""
     min_hand_z: float = 0.005
@@ -122,7 +137,8 @@ class GraspDetector:
     approach_distance: float = PREGRASP_DISTANCE
     """How far back along the approach the palm's sweep is checked: the simulator's pre-grasp distance."""
     collision_margin: float = 0.003
-    """Hand boxes are inflated by this in the collision tests, to cover the gaps between cloud points."""
+    """Hand boxes are inflated by this in the collision tests, to cover the gaps between cloud points
+    (a hidden side is only known from the edge points of the top above it, up to a stride inside)."""
     crop_margin: float = 0.06
     """Scene points within the object's radius plus this are tested against fingers and pads."""
     palm_crop_margin: float = 0.12
@@ -173,14 +189,10 @@ class GraspDetector:
         it stops the fingertips before the pads reach the object: removing it may free that grasp.
         """
         object_stride = scaled_stride(frame, self.object_stride)
-        scene_stride = scaled_stride(frame, self.scene_stride)
         objects = object_clouds(frame, object_stride)
         if not objects or (only is not None and not any(label in objects for label in only)):
             return [], {}  # nothing to grasp (NBV scores many virtual views with no target in sight)
-        scene_pts, scene_labels = back_project(frame, scene_stride)
-        # The table is checked analytically (min_hand_z), so its points need not be tested.
-        keep = (scene_labels != BACKGROUND_ID) | (scene_pts[:, 2] > self.table_z)
-        scene_pts, scene_labels = scene_pts[keep], scene_labels[keep]
+        scene_pts, scene_labels = self._collision_cloud(frame)
         support = visible_support(frame, object_stride, self.occlusion_depth_tol)
         burden = burden_by_object(resting_on(objects, self.footprint_cell, self.rest_rise))
         grasps: list[Grasp] = []
@@ -191,7 +203,7 @@ class GraspDetector:
             context = _ObjectContext(label=label, points=pts, scene_points=scene_pts,
                                      scene_labels=scene_labels, visible_support=support.get(label, 0.0),
                                      burden=burden.get(label, 0.0))
-            found, blockers[label] = self._object_grasps(context, gripper)
+            found, blockers[label], _ = self._object_grasps(context, gripper)
             grasps.extend(found)
         if self.scorer != "analytic" and grasps:
             with phase("grasp scoring (learned model)"):
@@ -201,23 +213,45 @@ class GraspDetector:
         grasps.sort(key=lambda g: g.score, reverse=True)
         return grasps, blockers
 
-    def _object_grasps(self, obj: _ObjectContext, gripper: GripperGeometry) -> tuple[list[Grasp], set[int]]:
-        """Sample, fit, reject and score the candidates on one object; also the objects that rejected some."""
+    def funnel(self, frame: Frame, object_id: int, gripper: GripperGeometry = PANDA_HAND) -> dict[str, int]:
+        """How many of one object's candidates survive each stage (`FUNNEL_STAGES`): why it has none."""
+        pts = object_clouds(frame, scaled_stride(frame, self.object_stride)).get(object_id)
+        counts = dict.fromkeys(FUNNEL_STAGES, 0)
+        counts["points"] = 0 if pts is None else len(pts)
+        if pts is None or len(pts) < self.min_object_points:
+            return counts
+        scene_pts, scene_labels = self._collision_cloud(frame)
+        context = _ObjectContext(label=object_id, points=pts, scene_points=scene_pts, scene_labels=scene_labels,
+                                 visible_support=0.0, burden=0.0)
+        return {**counts, **self._object_grasps(context, gripper)[2]}
+
+    def _collision_cloud(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        """Scene points and labels the hand is tested against (the table's are left to min_hand_z)."""
+        scene_pts, scene_labels = back_project(frame, scaled_stride(frame, self.scene_stride))
+        keep = (scene_labels != BACKGROUND_ID) | (scene_pts[:, 2] > self.table_z)
+        return scene_pts[keep], scene_labels[keep]
+
+    def _object_grasps(self, obj: _ObjectContext,
+                       gripper: GripperGeometry) -> tuple[list[Grasp], set[int], dict[str, int]]:
+        """Sample, fit, reject and score the candidates on one object; also the objects that rejected
+        some, and the survivors of each stage (`FUNNEL_STAGES`)."""
         centre = obj.points.mean(axis=0)
         rot, frac = self._candidate_rotations(obj.points[:, :2] - centre[:2])
+        funnel = {"points": len(obj.points), "sampled": len(rot)}
         fit = _fit_to_object(obj.points - centre, rot, frac, gripper, self.width_margin, self.contact_band)
         if fit is None:
-            return [], set()
+            return [], set(), funnel
+        funnel["fitted"] = len(fit.index)
         fit = fit.take(self._shortlist(fit, rot, gripper))
         rot = rot[fit.index]
         radius = float(np.linalg.norm(obj.points[:, :2] - centre[:2], axis=1).max())
-        hand, blockers = self._place_and_check(obj, centre, radius, rot, fit, gripper)
+        hand, blockers = self._place_and_check(obj, centre, radius, rot, fit, gripper, funnel)
         if hand is None:
-            return [], blockers
+            return [], blockers, funnel
         features = self._features(obj, fit, hand, gripper)
         scores = self.score_model(features)
         grasps = []
-        for k in range(len(hand.index)):
+        for k in np.argsort(-scores, kind="stable")[:self.max_grasps_per_object]:
             c = hand.index[k]
             pose = np.eye(4)
             pose[:3, :3] = rot[c]
@@ -227,7 +261,7 @@ class GraspDetector:
                        "object_extent": float(fit.extent[c]), "tilt_deg": tilt_degrees(rot[c])}
             grasps.append(Grasp(pose=pose, width=float(fit.width[c]), score=float(scores[k]),
                                 object_id=obj.label, details=details))
-        return grasps, blockers
+        return grasps, blockers, funnel
 
     def _candidate_rotations(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(C, 3, 3) grasp orientations (columns x, y, z) and (C,) lateral offset fractions."""
@@ -247,9 +281,13 @@ class GraspDetector:
         return np.stack([x, y, z], axis=2), np.tile(fractions, self.closing_angles)
 
     def _place_and_check(self, obj: _ObjectContext, centre: np.ndarray, radius: float, rot: np.ndarray,
-                         fit: _Fit, gripper: GripperGeometry) -> tuple[_Placement | None, set[int]]:
+                         fit: _Fit, gripper: GripperGeometry,
+                         funnel: dict[str, int]) -> tuple[_Placement | None, set[int]]:
         """TCP depth per fitted candidate, then the collision and table tests (None if all fail), and
-        the ids of the other objects that made a candidate fail."""
+        the ids of the other objects that made a candidate fail; each stage's survivors go in `funnel`.
+
+        Each depth of `grasp_depths` is tried in turn on the candidates that failed at the deeper ones.
+        """
         t, fd, fl = gripper.finger_thickness, gripper.finger_depth, gripper.finger_length
         d_xy = np.linalg.norm(obj.scene_points[:, :2] - centre[:2], axis=1)
         near = d_xy <= radius + self.crop_margin
@@ -271,44 +309,60 @@ class GraspDetector:
                                      + rot[:, 2, 2] * fit.z_first)
         z_table = fit.z_first + first_world_z / np.maximum(down, 1e-6)
         z_support = np.minimum(z_obstacle, z_table)
-        # TCP: min(depth / 2, grasp_depth) below the first surface, tips kept clear of the support.
-        depth = np.minimum((z_support - fit.z_first) / 2, self.grasp_depth)
-        z_tcp = np.minimum(fit.z_first + depth, z_obstacle - self.tip_margin - gripper.tcp_from_tip)
-        z_tcp = np.minimum(z_tcp, self._table_limit(centre, rot, fit, gripper))
-        pads_reach = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
-        wedge = self._closes_on_a_wedge(obj.points - centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
-        reaches = pads_reach & ~wedge
-
-        # Fingers at the final pose must meet no point, nor the solid assumed below it down to the
-        # table (the hidden body of a box whose top is seen); the palm, swept back, no point.
-        finger_zc = z_tcp + gripper.tcp_from_tip - fl / 2
-        off_z = np.abs(zs - finger_zc[:, None])
-        in_fingers = _column_hits(in_x, ys - fit.y_off[:, None], zs - finger_zc[:, None],
-                                  near_pts[:, 2] + centre[2], rot, fd / 2 + m, fl / 2 + m)
-        index = np.flatnonzero(reaches & ~in_fingers.any(axis=1))
-        # What stopped the tips short of the object, or is in a finger's way.
-        stopper = ahead_z.argmin(axis=1)
-        short = ~pads_reach & (z_obstacle < z_table)
-        blocking = set(near_labels[stopper[short]].tolist()) | set(near_labels[in_fingers.any(axis=0)].tolist())
-        if index.size:
-            palm_hit, palm_labels = self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
-                                                    fit.y_off[index], z_tcp[index], gripper)
-            index = index[~palm_hit]
-            blocking |= palm_labels
+        table_limit = self._table_limit(centre, rot, fit, gripper)
+        # What stopped the tips short of the object (whatever the depth, the tips stop there).
+        stopper = near_labels[ahead_z.argmin(axis=1)]
+        passed = np.zeros(len(rot), dtype=bool)
+        z_final = np.full(len(rot), np.nan)
+        stages = {stage: np.zeros(len(rot), dtype=bool) for stage in FUNNEL_STAGES[4:-1]}
+        blocking: set[int] = set()
+        for grasp_depth in self.grasp_depths:
+            # TCP: min(depth / 2, grasp_depth) below the first surface, tips kept clear of the support.
+            depth = np.minimum((z_support - fit.z_first) / 2, grasp_depth)
+            table_free = np.minimum(fit.z_first + depth, z_obstacle - self.tip_margin - gripper.tcp_from_tip)
+            z_tcp = np.minimum(table_free, table_limit)
+            pads_reach = self._pad_contact(gripper, fit.z_first, z_support, z_tcp) >= self.min_pad_contact
+            reach_above_table = self._pad_contact(gripper, fit.z_first, z_support, table_free) >= self.min_pad_contact
+            wedge = self._closes_on_a_wedge(obj.points - centre, rot, fit, z_tcp + gripper.tcp_from_tip, gripper)
+            reaches = pads_reach & ~wedge & ~passed
+            # Fingers at the final pose must meet no point, nor the solid assumed below it down to the
+            # table (the hidden body of a box whose top is seen); the palm, swept back, no point.
+            finger_zc = z_tcp + gripper.tcp_from_tip - fl / 2
+            in_fingers = _column_hits(in_x, ys - fit.y_off[:, None], zs - finger_zc[:, None],
+                                      near_pts[:, 2] + centre[2], rot, fd / 2 + m, fl / 2 + m)
+            fingers_free = reaches & ~in_fingers.any(axis=1)
+            short = ~pads_reach & ~passed & (z_obstacle < z_table)
+            blocking |= set(stopper[short].tolist()) | set(near_labels[in_fingers[~passed].any(axis=0)].tolist())
+            clear = fingers_free.copy()
+            index = np.flatnonzero(fingers_free)
+            if index.size:
+                palm_hit, palm_labels = self._palm_hits(obj, centre, radius, rot[index], fit.x_mid[index],
+                                                        fit.y_off[index], z_tcp[index], gripper)
+                clear[index[palm_hit]] = False
+                blocking |= palm_labels
+            for stage, survivors in zip(stages, (reach_above_table, pads_reach, reaches, fingers_free)):
+                stages[stage] |= survivors
+            z_final[clear] = z_tcp[clear]
+            passed |= clear
+        funnel.update(shortlisted=len(rot), palm_free=int(passed.sum()),
+                      **{stage: int(mask.sum()) for stage, mask in stages.items()})
         blockers = blocking - {obj.label, BACKGROUND_ID}
+        index = np.flatnonzero(passed)
         if index.size == 0:
             return None, blockers
 
-        # Clearance: distance from the fingers to the nearest point of another object.
+        # Clearance: distance from the fingers at their final depth to the nearest point of another object.
+        finger_zc = z_final[index] + gripper.tcp_from_tip - fl / 2
         other = (near_labels != obj.label) & (near_labels != BACKGROUND_ID)
         if other.any():
-            ox, oy, oz = (a[np.ix_(index, np.flatnonzero(other))] for a in (off_x, off_y, off_z))
+            ox, oy = (a[np.ix_(index, np.flatnonzero(other))] for a in (off_x, off_y))
+            oz = np.abs(zs[np.ix_(index, np.flatnonzero(other))] - finger_zc[:, None])
             gap2 = (np.maximum(ox - t / 2, 0) ** 2 + np.maximum(oy - fd / 2, 0) ** 2
                     + np.maximum(oz - fl / 2, 0) ** 2)
             gap = np.sqrt(gap2.min(axis=1))
         else:
             gap = np.full(index.size, np.inf)
-        return _Placement(index=index, z_tcp=z_tcp[index], z_support=z_support[index],
+        return _Placement(index=index, z_tcp=z_final[index], z_support=z_support[index],
                           finger_gap=gap, down=down[index]), blockers
 
     def _closes_on_a_wedge(self, points: np.ndarray, rot: np.ndarray, fit: _Fit, z_tip: np.ndarray,

@@ -10,7 +10,7 @@ import pytest
 
 from perception.frame import REALSENSE_D435, Frame, look_at
 from perception.grasp_types import PANDA_HAND, Grasp
-from perception.grasps import FEATURES, GraspDetector, ScoreModel, detect_grasps, object_clouds, resting_on
+from perception.grasps import FEATURES, FUNNEL_STAGES, GraspDetector, ScoreModel, detect_grasps, object_clouds, resting_on
 from perception.occlusion import (
     CROWDS,
     RESTS_ON,
@@ -37,6 +37,21 @@ def _cylinder(label: int, radius: float, height: float, x: float, y: float) -> M
     mesh = o3d.geometry.TriangleMesh.create_cylinder(radius=radius, height=height, resolution=40)
     vertices = np.asarray(mesh.vertices) + [x, y, height / 2]
     return MeshInstance(vertices, np.asarray(mesh.triangles), label=label, color=(0.3, 0.6, 0.3))
+
+
+def _sphere(label: int, radius: float, x: float, y: float) -> MeshInstance:
+    """A ball resting on the table."""
+    mesh = o3d.geometry.TriangleMesh.create_sphere(radius=radius, resolution=30)
+    return MeshInstance(np.asarray(mesh.vertices) + [x, y, radius], np.asarray(mesh.triangles), label=label,
+                        color=(0.9, 0.9, 0.8))
+
+
+def _lying_can(label: int, radius: float, length: float, x: float, y: float) -> MeshInstance:
+    """A cylinder lying on its side, its axis along y."""
+    mesh = o3d.geometry.TriangleMesh.create_cylinder(radius=radius, height=length, resolution=40)
+    axis_to_y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    vertices = np.asarray(mesh.vertices) @ axis_to_y.T + [x, y, radius]
+    return MeshInstance(vertices, np.asarray(mesh.triangles), label=label, color=(0.9, 0.5, 0.4))
 
 
 TABLE = _box(0, (1.0, 1.0, 0.05), 0.0, 0.0, -0.05)
@@ -82,11 +97,18 @@ def test_lone_box_top_grasp() -> None:
 def test_low_resolution_view_gives_the_same_grasp() -> None:
     # NBV scores 160x120 virtual views: strides scale with the lens, so the answer barely moves.
     box = _box(1, (0.05, 0.05, 0.05), 0.0, 0.0)
-    full = detect_grasps(_view([box]))[0]
+    full = detect_grasps(_view([box]))
     small = render([TABLE, box], REALSENSE_D435.scaled(160, 120), look_at(EYE, np.zeros(3)), target_id=1)
     low = detect_grasps(small)
-    assert low and low[0].score > 0.7 and abs(low[0].score - full.score) < 0.15
-    assert np.linalg.norm(low[0].position - full.position) < 0.01
+    assert low and low[0].score > 0.7
+    # Several grasps on a lone cube score within 0.02 of each other, so compare the low-resolution
+    # best with the full view's grasps of its orientation (up to one 15 degree closing-angle step:
+    # the footprint's axes come from fewer points), not with whichever won the near tie.
+    same = [g for g in full
+            if g.approach @ low[0].approach > 0.98 and abs(g.closing_axis @ low[0].closing_axis) > 0.96]
+    assert same
+    twin = min(same, key=lambda g: float(np.linalg.norm(g.position - low[0].position)))
+    assert np.linalg.norm(low[0].position - twin.position) < 0.01 and abs(low[0].score - twin.score) < 0.15
 
 
 def test_cylinder_is_graspable() -> None:
@@ -113,9 +135,9 @@ def test_narrow_gap_is_rejected() -> None:
     assert {g.object_id for g in grasps} == {1, 2}
     for g in grasps:
         assert not _inside(_finger_samples(g), boxes)
-    # The surviving top grasps close along y (across a cube), never across the gap.
+    # The surviving top grasps close within 60 degrees of y (across a cube), never across the gap.
     tops = [g for g in grasps if g.approach[2] < -0.95]
-    assert tops and all(abs(g.closing_axis[0]) < 0.5 for g in tops)
+    assert tops and all(abs(g.closing_axis[0]) < 0.5 + 1e-3 for g in tops)
 
 
 def test_tall_neighbour_blocks_fingers_and_palm() -> None:
@@ -129,6 +151,61 @@ def test_tall_neighbour_blocks_fingers_and_palm() -> None:
     for g in on_target:
         assert not _inside(_finger_samples(g, palm=True), boxes)
         assert abs(g.closing_axis[0]) < 0.9
+
+
+def test_small_ball_among_taller_neighbours_is_grasped_shallower() -> None:
+    # A golf ball (4.3 cm) ringed by 6.2 cm boxes 6.5 cm away: with the TCP 2 cm below its top the
+    # 20 cm palm meets a box at every closing angle; 1 cm below, the palm clears them and the pads
+    # still reach past the equator.
+    ring = [_box(2 + k, (0.03, 0.03, 0.062), 0.065 * np.cos(a), 0.065 * np.sin(a))
+            for k, a in enumerate(np.radians([0.0, 90.0, 180.0, 270.0]))]
+    boxes: list[Box] = [((0.065 * np.cos(a), 0.065 * np.sin(a), 0.031), (0.03, 0.03, 0.062))
+                        for a in np.radians([0.0, 90.0, 180.0, 270.0])]
+    frame = _view([_sphere(1, 0.0215, 0.0, 0.0), *ring], eye=np.array([0.25, 0.1, 0.5]))
+
+    def full_pad_grasps(detector: GraspDetector) -> list[Grasp]:
+        return [g for g in detector.detect(frame, only=(1,)) if g.details["features"]["pad_overlap"] > 0.5]
+
+    assert not full_pad_grasps(dataclasses.replace(GraspDetector(scorer="analytic"), grasp_depths=(0.02,)))
+    grasps = full_pad_grasps(GraspDetector(scorer="analytic"))
+    assert grasps
+    for g in grasps:
+        assert not _inside(_finger_samples(g, palm=True), boxes)
+        tips = g.position[2] - PANDA_HAND.tcp_from_tip  # top grasps: the fingertips are below the TCP
+        assert g.approach[2] < -0.85 and 0.0 < tips < 0.0215  # the pads span the ball's equator
+
+
+def test_soup_can_on_its_side_beside_a_taller_box() -> None:
+    # A tomato soup can (67 x 102 mm) lying along y, 2 cm from an 8 cm box along its length: only
+    # closing axes across the can fit in the hand, and with the TCP 2 cm below the can's top the palm
+    # met the box at every one of them; 1 cm below, it clears the box.
+    box_x = -(0.0335 + 0.02 + 0.03)
+    frame = _view([_lying_can(1, 0.0335, 0.1016, 0.0, 0.0), _box(2, (0.06, 0.2, 0.08), box_x, 0.0)])
+    before = dataclasses.replace(GraspDetector(scorer="analytic"), grasp_depths=(0.02,), closing_angles=6,
+                                 max_candidates_per_object=16)
+    assert not before.detect(frame, only=(1,))
+    grasps = GraspDetector(scorer="analytic").detect(frame, only=(1,))
+    assert grasps
+    for g in grasps:
+        assert not _inside(_finger_samples(g, palm=True), [((box_x, 0.0, 0.04), (0.06, 0.2, 0.08))])
+        assert abs(g.closing_axis[1]) < 0.5 and g.width <= PANDA_HAND.max_width  # across the can
+
+
+def test_funnel_says_which_test_left_no_candidate() -> None:
+    # The ball ringed by boxes, tried at one depth: most fits keep their fingers clear and the palm
+    # rejects most of those; the funnel only shrinks stage by stage and ends with what `detect` returns.
+    ring = [_box(2 + k, (0.03, 0.03, 0.062), 0.065 * np.cos(a), 0.065 * np.sin(a))
+            for k, a in enumerate(np.radians([0.0, 90.0, 180.0, 270.0]))]
+    frame = _view([_sphere(1, 0.0215, 0.0, 0.0), *ring], eye=np.array([0.25, 0.1, 0.5]))
+    detector = dataclasses.replace(GraspDetector(scorer="analytic"), grasp_depths=(0.02,))
+    funnel = detector.funnel(frame, 1)
+    assert list(funnel) == list(FUNNEL_STAGES)
+    assert funnel["points"] == len(object_clouds(frame, 3)[1])
+    counts = list(funnel.values())[1:]
+    assert all(a >= b for a, b in zip(counts, counts[1:]))
+    assert funnel["fingers_free"] >= funnel["fitted"] / 2 and funnel["palm_free"] < funnel["fingers_free"] / 4
+    assert funnel["palm_free"] == len(detector.detect(frame, only=(1,)))
+    assert set(detector.funnel(frame, 99).values()) == {0}  # not in view
 
 
 def test_covered_target() -> None:
