@@ -24,7 +24,7 @@ WorkersOption = Annotated[int | None, typer.Option(
     help="Worker processes (default: the cores available; with --address: the cluster's CPUs).", min=1)]
 BackendOption = Annotated[str, typer.Option(
     help="Where episodes (or scenes) run: local (this machine's processes) or ray (actors on a Ray cluster, "
-         "`pip install -e .[ray]`; a local Ray instance unless --address).")]
+         "`pip install -e .\\[ray]`; a local Ray instance unless --address).")]
 AddressOption = Annotated[str | None, typer.Option(
     help="With --backend ray: the cluster's head as HOST:PORT (see `ray start --head`); default: a local instance.")]
 
