@@ -237,3 +237,56 @@ def test_untrained_and_trained_are_recorded_apart(tmp_path, capsys):
     assert "untrained=True" in (tmp_path / "episodes.csv").read_text()
     code, _, err = _cli(["eval", "--agent", "xpgrl", "--untrained", "--out", str(tmp_path / "x")], capsys)
     assert code == 2 and "--untrained is for the pixel-wise baselines" in err
+
+
+# What a transition teaches.
+def _motion(lifted: int | None = None) -> dict:
+    return {"lifted": lifted, "removed": () if lifted is None else (lifted,), "displaced": ()}
+
+
+def test_a_motion_that_changes_nothing_gets_no_future_term():
+    # VPG's rule: without it a failed target grasp that moves nothing is worth 0.5 + 0.5 x itself = 1,
+    # as much as one that lifts the target, and the greedy policy repeats it to the motion limit.
+    agent = TargetOrientedVPGAgent(untrained=True)
+    still = _observation()
+    grasp = np.array([1, 3, 52, 52])  # on the target
+    rows = agent.samples(still, grasp, still, -1.0, {"motion": _motion(), "target_id": 2}, False)["qmap"]
+    assert [(r["rotation"], float(r["reward"]), float(r["done"])) for r in rows] == [(3, 0.5, 1.0), (11, 0.5, 1.0)]
+    # Rows without a future term give 0 without a forward pass; live rows read the next map's best Q.
+    batch = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    assert agent._next_max_q(agent.networks["qmap"], batch).tolist() == [0.0, 0.0]
+    moved = _observation(target=False)  # the box still there, the target gone from view: the scene changed
+    push = np.array([0, 0, 20, 20])
+    rows = agent.samples(still, push, moved, -1.0, {"motion": _motion(), "target_id": 2}, False)["qmap"]
+    assert len(rows) == 1 and float(rows[0]["done"]) == 0.0
+    batch = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    maps = agent.q_maps(moved)  # on the float image; the replay holds colour in 1/255 steps
+    assert agent._next_max_q(agent.networks["qmap"], batch).item() == pytest.approx(maps.max(), abs=1e-3)
+
+
+def test_a_grasp_that_lifts_another_object_is_replayed_as_its_target_at_both_rotations():
+    agent = TargetOrientedVPGAgent(untrained=True)
+    before, after = _observation(), _observation()
+    after.height[30:40, 30:40], after.instance[30:40, 30:40] = 0.0, 0  # the box was carried away
+    after.image[3, 30:40, 30:40] = 0.0
+    rows = agent.samples(before, np.array([1, 5, 35, 35]), after, -1.0, {"motion": _motion(1), "target_id": 2},
+                         False)["qmap"]
+    assert [(r["rotation"], float(r["reward"]), float(r["done"])) for r in rows] == [
+        (5, 0.0, 0.0), (13, 0.0, 0.0), (5, 1.0, 1.0), (13, 1.0, 1.0)]
+    assert rows[2]["image"][4, 35, 35] == 1 and rows[2]["image"][4, 52, 52] == 0  # the box is the target now
+
+
+def test_exploration_draws_the_branch_and_acts_at_its_best_cell():
+    from agents.pixelwise.base import Exploration
+
+    agent = TargetOrientedVPGAgent(untrained=True)
+    observation = _observation()
+    maps = agent.q_maps(observation)
+    rng = np.random.default_rng(0)
+    branches = set()
+    for _ in range(20):
+        action, decision = agent.decide(observation, Exploration(1.0, rng, 0))
+        branches.add(int(action[0]))
+        assert decision["why"] == "exploring: random branch"
+        assert maps[tuple(action)] == maps[action[0]].max()  # VPG explores over primitives, not over cells
+    assert branches == {0, 1}

@@ -27,7 +27,7 @@ from agents.pixelwise.actions import PixelAction
 from agents.pixelwise.networks import build_network
 from agents.pixelwise.observation import CHANNELS, HEIGHT_SCALE, PixelObservation
 from agents.pixelwise.qmaps import q_at, q_maps
-from agents.pixelwise.rewards import OBJECT_HEIGHT, low_level_reward
+from agents.pixelwise.rewards import OBJECT_HEIGHT, changed, low_level_reward
 from agents.pixelwise.rotation import ROTATIONS
 from agents.pixelwise.wrapper import PixelEnv, from_dict
 
@@ -45,15 +45,16 @@ class TrainingSettings:
     """Discount of the low-level Q-maps (VPG)."""
     learning_rate: float = 5e-4
     """Adam step size. VPG's SGD 1e-4 fine-tunes ImageNet DenseNets; these nets start from scratch."""
-    replay_capacity: int = 2500
-    """Transitions kept (VPG keeps all of its ~2,500)."""
+    replay_capacity: int = 6000
+    """Replay rows kept: every transition of a run of a few thousand motions (VPG keeps all of its ~2,500),
+    with the rows grasps add (the same grasp at the opposite rotation; hindsight)."""
     replay_batch: int = 2
     """Replayed transitions per step besides the new one (VPG replays one)."""
 
 
 @dataclass(frozen=True)
 class Exploration:
-    """Training-time exploration: with probability `epsilon` a random branch, and independently a random cell."""
+    """Training-time exploration: with probability `epsilon` a random branch, acted on at its best cell (VPG's)."""
 
     epsilon: float
     rng: np.random.Generator
@@ -183,12 +184,8 @@ class QMapAgent:
         chosen = maps[branch]
         if restrict is not None and (restricted := np.where(restrict[None], chosen, -np.inf)).max() > -np.inf:
             chosen = restricted
-        if explore is not None and explore.rng.random() < explore.epsilon:
-            cells = np.argwhere(np.isfinite(chosen[0]))
-            row, col = cells[explore.rng.integers(len(cells))]
-            rotation = int(explore.rng.integers(ROTATIONS))
-        else:
-            rotation, row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
+        # Exploring or not, the cell and rotation are the branch's argmax (VPG explores over primitives only).
+        rotation, row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
         self.last_maps, self.last_action = maps, np.array([branch, rotation, row, col], dtype=np.int64)
         labels = {f"q_{BRANCH_LABELS[p]}": float(best[k]) for k, p in enumerate(self.primitives)}
         self.last = {"branch": BRANCH_LABELS[self.primitives[branch]], **labels, "why": why}
@@ -212,31 +209,41 @@ class QMapAgent:
         return q_at(net, expand(rows["image"]), rows["branch"], rows["rotation"], rows["row"], rows["col"])
 
     def _next_max_q(self, net: nn.Module, rows: Rows) -> torch.Tensor:
-        images = expand(rows["next_image"])
-        maps = q_maps(net, images)
-        masks = branch_masks(images, self.primitives)
-        best = np.where(masks[:, :, None], maps, -np.inf).reshape(len(images), -1).max(axis=1)
+        best = np.zeros(len(rows["done"]), dtype=np.float32)
+        live = rows["done"] < 0.5  # rows without a future term need no forward pass
+        if live.any():
+            images = expand(rows["next_image"][live])
+            maps = q_maps(net, images)
+            masks = branch_masks(images, self.primitives)
+            best[live] = np.where(masks[:, :, None], maps, -np.inf).reshape(len(images), -1).max(axis=1)
         return torch.as_tensor(best, dtype=torch.float32)
 
     def samples(self, before: PixelObservation, action: np.ndarray, after: PixelObservation, env_reward: float,
                 info: dict[str, Any], terminated: bool) -> dict[str, list[dict[str, Any]]]:
         """Replay rows of one transition: the low-level reward of the branch that acted (and a hindsight row).
 
-        `env_reward` is the env's own reward (+1000 extracted, -1 a motion, -100 infeasible).
+        `env_reward` is the env's own reward (+1000 extracted, -1 a motion, -100 infeasible). A row's
+        `done` cuts its future term: the episode ended, or the motion changed nothing (VPG's and
+        Grasping the Invisible's rule: without it a target-aimed grasp that fails and moves nothing
+        is worth 0.5 + 0.5 x itself = 1, as much as one that lifts the target). A grasp or removal
+        adds the same row at the opposite rotation (the jaw is symmetric; Grasping the Invisible
+        trains both).
         """
         branch, rotation, row, col = (int(v) for v in action)
         pixel = PixelAction(self.primitives[branch], rotation, row, col)
         motion = info["motion"]
         reward = low_level_reward(pixel, before, after, motion, int(info["target_id"]))
-        base = {"branch": branch, "rotation": rotation, "row": row, "col": col}
-        rows = [base | {"image": compact(before.image), "next_image": compact(after.image), "reward": np.float32(reward),
-                        "done": np.float32(terminated)}]
         lifted = motion.get("lifted")
+        done = terminated or not (lifted is not None or changed(before, after))
+        rotations = [rotation] if pixel.primitive == "push" else [rotation, (rotation + ROTATIONS // 2) % ROTATIONS]
+        image, next_image = compact(before.image), compact(after.image)
+        rows = [{"branch": branch, "rotation": r, "row": row, "col": col, "image": image, "next_image": next_image,
+                 "reward": np.float32(reward), "done": np.float32(done)} for r in rotations]
         if self.hindsight and pixel.primitive == "grasp" and lifted is not None and lifted != info["target_id"]:
             # As if the object lifted had been the target: extracted, the episode over.
-            rows.append(base | {"image": compact(before.with_target(lifted).image),
-                                "next_image": compact(after.with_target(lifted).image), "reward": np.float32(1.0),
-                                "done": np.float32(1.0)})
+            image, next_image = compact(before.with_target(lifted).image), compact(after.with_target(lifted).image)
+            rows += [{"branch": branch, "rotation": r, "row": row, "col": col, "image": image, "next_image": next_image,
+                      "reward": np.float32(1.0), "done": np.float32(1.0)} for r in rotations]
         return {"qmap": rows}
 
     def trainer_settings(self) -> dict[str, Any]:
