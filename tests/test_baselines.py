@@ -223,7 +223,7 @@ def test_eval_plays_two_scenes_with_the_shipped_weights_and_records_the_decision
 def test_shipped_checkpoints_come_from_one_training_commit():
     provenance = {name: json.loads((SHIPPED_CHECKPOINTS / name / "provenance.json").read_text()) for name in BASELINES}
     assert len({p["commit"] for p in provenance.values()}) == 1
-    assert {p["steps"] for p in provenance.values()} == {1500} and {p["trainer"] for p in provenance.values()} == {"offpolicy"}
+    assert {p["steps"] for p in provenance.values()} == {1800} and {p["trainer"] for p in provenance.values()} == {"offpolicy"}
     for name in BASELINES:
         files = [p for p in (SHIPPED_CHECKPOINTS / name).iterdir() if p.suffix in (".json", ".safetensors")]
         assert sum(p.stat().st_size for p in files) <= 10 * 2**20
