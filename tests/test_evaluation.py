@@ -3,6 +3,7 @@ resuming a killed sweep, and one-line errors for bad input and damaged records."
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import signal
@@ -236,14 +237,17 @@ def test_a_billion_scenes_are_not_listed_up_front(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_sigterm_stops_the_sweep_cleanly_and_it_resumes(tmp_path):
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_sigterm_stops_the_sweep_cleanly_and_it_resumes(tmp_path, backend):
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        pytest.skip("Ray is not installed (pip install -e .[ray])")
     out = tmp_path / "eval"
     argv = [sys.executable, "-m", "xpgrl_cli", "eval", "--agent", "random", "--objects", "3", "--scenes", "8",
-            "--workers", "2", "--image-size", "160x120", "--no-progress", "--out", str(out)]
+            "--workers", "2", "--backend", backend, "--image-size", "160x120", "--no-progress", "--out", str(out)]
     process = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                env=os.environ | {"PYTHONPATH": str(REPO)})
     episodes = out / "episodes.csv"
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 180  # Ray's local instance takes a few seconds to start
     while time.monotonic() < deadline and process.poll() is None:
         if episodes.exists() and len(episodes.read_text().splitlines()) >= 2:
             break

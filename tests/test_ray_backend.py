@@ -3,19 +3,15 @@
 from __future__ import annotations
 
 import importlib.util
-import os
-import signal
-import subprocess
 import sys
-import time
 
 import pandas as pd
 import pytest
-from test_evaluation import NO_NBV, REPO, SMALL, _without_wall_time, check_consistent, run_cli
+from test_evaluation import NO_NBV, SMALL, _without_wall_time, check_consistent, run_cli
 
 from agents.runners.backends import RAY_MISSING, Backend, BackendError, session
 from agents.runners.evaluation import EvaluationError, _play, _Setup, evaluate
-from reports.records import load_episodes, load_steps
+from reports.records import load_episodes
 
 needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                                reason="Ray is not installed (pip install -e .[ray]; scripts/setup.sh installs it)")
@@ -92,30 +88,6 @@ def test_missing_ray_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
 
 
 @needs_ray
-@pytest.mark.slow
-def test_sigterm_stops_a_ray_sweep_cleanly_and_it_resumes(tmp_path):
-    out = tmp_path / "eval"
-    argv = [sys.executable, "-m", "xpgrl_cli", "eval", "--agent", "random", "--objects", "3", "--scenes", "8",
-            "--workers", "2", "--backend", "ray", "--image-size", "160x120", "--no-progress", "--out", str(out)]
-    process = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                               env=os.environ | {"PYTHONPATH": str(REPO)})
-    episodes = out / "episodes.csv"
-    deadline = time.monotonic() + 180
-    while time.monotonic() < deadline and process.poll() is None:
-        if episodes.exists() and len(episodes.read_text().splitlines()) >= 2:
-            break
-        time.sleep(0.05)
-    process.send_signal(signal.SIGTERM)
-    _, err = process.communicate(timeout=60)
-    assert process.returncode == 143, err
-    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "stopped by SIGTERM" in err, err
-    before = load_episodes(episodes)
-    assert 1 <= len(before) < 8
-    evaluate("random", {}, objects=(3,), scenes=8, workers=1, out=out, progress=False, image_size=SMALL)
-    check_consistent(load_episodes(episodes), load_steps(out / "steps.csv"))
-
-
-
 @needs_ray
 def test_ray_grasp_data_shards_equal_the_local_ones(tmp_path, ray_instance):
     import numpy as np
