@@ -11,7 +11,9 @@ Every step is one motion, infeasible ones included, so an episode has at most `m
 
 Scenes. Each reset builds its scene once and plays it from a snapshot (`envs.scene_cache`):
 `scene_cache` names a folder where snapshots are kept for the next reset of the same scene (sweeps
-play each scene once per agent); None keeps them in memory only.
+play each scene once per agent); None keeps them in memory only. `scene_pool` draws scene indices
+from 0..scene_pool-1 instead of 0..2**31-2 when a reset does not fix one: training plays a finite
+pool of scenes per object count, so runs that share the cache folder build each scene once.
 
 Observations are the eye-in-hand frame after the motion: colour, z-depth (m), instance ids (0 is
 background), the camera pose and the target's instance id. `frame()` returns it as a perception Frame.
@@ -50,7 +52,9 @@ class MechanicalSearchEnv(gym.Env):
     def __init__(self, num_objects: int | Sequence[int] = 10, suite_seed: int = 0, target: str | None = None,
                  objects_dir: str | Path | None = None, image_size: tuple[int, int] = (640, 480),
                  renderer: str = "raycast", max_motions: int = MOTION_LIMIT, render_mode: str | None = None,
-                 scene_cache: str | Path | None = None) -> None:
+                 scene_cache: str | Path | None = None, scene_pool: int | None = None) -> None:
+        if scene_pool is not None and scene_pool < 1:
+            raise ValueError(f"scene_pool must be at least 1 or None, got {scene_pool}")
         counts = (num_objects,) if isinstance(num_objects, (int, np.integer)) else tuple(num_objects)
         self.catalogue: dict[str, ObjectSpec] = (load_objects_dir(objects_dir) if objects_dir is not None
                                                  else builtin_catalogue())
@@ -67,6 +71,7 @@ class MechanicalSearchEnv(gym.Env):
         self.intrinsics: CameraIntrinsics = REALSENSE_D435.scaled(width, height)
         self.world = World(self.intrinsics, renderer)
         self.scene_cache = SceneCache(scene_cache, self.catalogue)
+        self.scene_pool = scene_pool
         self.observation_space = spaces.Dict({
             "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
             "depth": spaces.Box(0.0, 3.0, (height, width), np.float32),
@@ -88,7 +93,7 @@ class MechanicalSearchEnv(gym.Env):
         super().reset(seed=seed)
         options = options or {}
         num_objects = int(options.get("num_objects", self.object_counts[self.np_random.integers(len(self.object_counts))]))
-        scene_index = int(options.get("scene_index", self.np_random.integers(0, 2**31 - 1)))
+        scene_index = int(options.get("scene_index", self.np_random.integers(0, self.scene_pool or 2**31 - 1)))
         spec = SceneSpec(num_objects, scene_index, self.suite_seed, self.target)
         self.scene = self.scene_cache.build(self.world, spec, self.catalogue, build_scene_or_preset)
         self.motions = 0

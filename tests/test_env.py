@@ -117,7 +117,19 @@ def test_mixed_object_counts_and_fixed_scene():
     env.close()
 
 
+def test_a_scene_pool_bounds_the_drawn_scene_indices():
+    env = MechanicalSearchEnv(num_objects=3, scene_pool=3, **SMALL)
+    drawn = {env.reset(seed=s)[1]["scene_index"] for s in range(12)}
+    assert drawn <= {0, 1, 2} and len(drawn) > 1
+    unbounded = MechanicalSearchEnv(num_objects=3, **SMALL)
+    assert max(unbounded.reset(seed=s)[1]["scene_index"] for s in range(3)) > 1000
+    env.close()
+    unbounded.close()
+
+
 def test_bad_constructor_arguments():
+    with pytest.raises(ValueError, match="scene_pool"):
+        MechanicalSearchEnv(num_objects=3, scene_pool=0)
     with pytest.raises(ValueError, match="num_objects"):
         MechanicalSearchEnv(num_objects=0)
     with pytest.raises(ValueError, match="num_objects"):

@@ -91,7 +91,7 @@ def test_run_folder_records(run):
     assert config["ppo"] == {"learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95, "rollout_steps": 64,
                              "batch_size": 32, "n_epochs": 4, "clip_range": 0.2, "ent_coef": 0.0, "vf_coef": 0.5,
                              "max_grad_norm": 0.5}
-    assert config["suite_seed"] == 1_000_000
+    assert config["suite_seed"] == 1_000_000 and config["scene_pool"] == 1000
     record = json.loads((out / "provenance.json").read_text())
     assert record["steps"] == 128 and record["seed"] == 0 and record["commit"]
     assert {"python", "torch", "stable-baselines3", "gymnasium", "numpy", "pybullet", "open3d"} <= set(record["versions"])

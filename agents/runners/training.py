@@ -1,7 +1,10 @@
 """Train XPG-RL and its ablations with the paper's PPO settings, resumably, into one run folder.
 
 Training scenes come from suite seed `TRAIN_SUITE_SEED` (1,000,000), which evaluation never uses
-(evaluation suites use small seeds such as 0), on a mix of 5, 10, 15 and 20 objects drawn per episode.
+(evaluation suites use small seeds such as 0), on a mix of 5, 10, 15 and 20 objects drawn per episode,
+from a pool of `TRAIN_SCENE_POOL` scene indices per count kept in the scene cache
+(`envs.scene_cache`), so the runs of a retraining build each pile once: 10,000 steps are about
+2,500 episodes, so a run still plays about 1,900 distinct scenes of the 4,000.
 
 A run folder holds:
 
@@ -56,6 +59,8 @@ TRAINABLE = registry.TRAINABLE
 """Agents `train` knows how to train (PPO here; the pixel-wise baselines in `agents.runners.offpolicy`)."""
 DEFAULT_OBJECTS = OBJECT_COUNTS
 """The paper's object counts, mixed per episode."""
+TRAIN_SCENE_POOL = 1000
+"""Scene indices per object count that training draws from (see the module docstring)."""
 VERSIONED = ("torch", "stable-baselines3", "gymnasium", "numpy", "pybullet", "open3d", "safetensors")
 _STEP_DIR = re.compile(r"step_(\d{6,})")
 
@@ -86,6 +91,8 @@ class RunConfig:
     """The network as plain data (`agents.common.networks.network_config`)."""
     scorer: str = DEFAULT_SCORER
     """The grasp scorer the agent's perception uses; the checkpoint records it and the agent keeps it."""
+    scene_pool: int | None = TRAIN_SCENE_POOL
+    """Scene indices per object count the envs draw from (None: any of 2**31)."""
 
     def as_json(self) -> dict[str, Any]:
         """Plain data, as config.json stores it (tuples become lists)."""
@@ -284,22 +291,26 @@ def _run(config: RunConfig, steps: int, checkpoint_every: int, out_dir: Path, co
 
 # Environments.
 def _make_env(agent_name: str, num_objects: tuple[int, ...], suite_seed: int, env_options: dict[str, Any],
-              scorer: str, worker: bool) -> gym.Env:
+              scorer: str, scene_pool: int | None, worker: bool) -> gym.Env:
     """One training env: the raw env, the agent's wrapper, then Monitor (episode returns for the logs)."""
     if worker:  # a subprocess: one thread each, the cores are shared by the envs
         os.environ["OMP_NUM_THREADS"] = "1"
         torch.set_num_threads(1)
     from agents.registry import agent_class
     from envs.mechanical_search_env import MechanicalSearchEnv
+    from envs.scene_cache import default_cache_folder
 
-    env = MechanicalSearchEnv(num_objects=num_objects, suite_seed=suite_seed, **env_options)
+    cache = default_cache_folder() if scene_pool is not None else None  # an unbounded draw never repeats a scene
+    env = MechanicalSearchEnv(num_objects=num_objects, suite_seed=suite_seed, scene_cache=cache,
+                              scene_pool=scene_pool, **env_options)
     return Monitor(agent_class(agent_name).wrapper(env, scorer=scorer))
 
 
 def make_vec_env(config: RunConfig) -> VecEnv:
     """`n_envs` training envs: in this process for one, else forkserver workers (fork can deadlock with OpenMP)."""
     options = {k: tuple(v) if isinstance(v, list) else v for k, v in config.env_options.items()}
-    make = partial(_make_env, config.agent, config.num_objects, config.suite_seed, options, config.scorer)
+    make = partial(_make_env, config.agent, config.num_objects, config.suite_seed, options, config.scorer,
+                   config.scene_pool)
     if config.n_envs == 1:
         return DummyVecEnv([partial(make, worker=False)])
     with environment(**SINGLE_THREADED):  # inherited by the forkserver before torch loads in the workers
