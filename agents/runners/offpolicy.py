@@ -96,6 +96,7 @@ def train_offpolicy(agent_name: str, steps: int, seed: int, out_dir: Path, num_o
     from envs.scenes import MAX_OBJECTS
 
     out_dir = Path(out_dir)
+    git_commit()  # pinned now: the code this run started from
     if steps < 1 or checkpoint_every < 1:
         raise TrainingError(f"steps and the checkpoint interval must be >= 1, got {steps} and {checkpoint_every}")
     if seed < 0 or suite_seed < 0:

@@ -35,7 +35,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
-from functools import partial
+from functools import cache, partial
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +133,7 @@ def train(agent_name: str, steps: int, seed: int, out_dir: Path, num_objects: Se
     (one env; `n_envs` and `ppo` do not apply to it).
     """
     out_dir = Path(out_dir)
+    git_commit()  # pinned now: the code this run started from
     if registry.check_name(agent_name) in TRAINABLE and registry.trainer(agent_name) == "offpolicy":
         from agents.runners.offpolicy import train_offpolicy
 
@@ -318,8 +319,13 @@ def make_vec_env(config: RunConfig) -> VecEnv:
 
 
 # Records.
+@cache
 def git_commit() -> str:
-    """`git rev-parse HEAD` of the source tree, or "unknown" (not a checkout, no git)."""
+    """`git rev-parse HEAD` of the source tree when first asked in this process, or "unknown" (no git).
+
+    Cached: the trainers ask when a run starts, so commits made while it runs (a README edit) do not
+    relabel its later checkpoints.
+    """
     try:
         result = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
                                 capture_output=True, text=True, timeout=10)
