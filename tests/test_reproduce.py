@@ -55,3 +55,18 @@ def test_eval_preset_records_rows_under_the_presets_seed(tmp_path, capsys):
     rows = load_episodes(tmp_path / "episodes.csv")
     assert list(zip(rows.objects, rows.scene, rows.suite_seed, rows.target)) == [(9, 0, 9_000_003, "potted_meat_can")]
     assert rows.target_visible_fraction[0] == 0.0
+
+
+def test_a_sigterm_stopped_reproduce_is_one_line_and_exit_143(tmp_path, monkeypatch, capsys):
+    from agents.runners.evaluation import Stopped
+
+    def stopped(*args, **kwargs) -> None:
+        raise Stopped("stopped by SIGTERM")  # what the evaluation's SIGTERM handler raises
+
+    monkeypatch.setattr(reproduce, "ready_agents", lambda: (["random"], []))
+    monkeypatch.setattr(reproduce, "run", stopped)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["reproduce", "--scenes", "1", "--objects", "5", "--no-presets", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 143 and "stopped by SIGTERM" in err and "resume" in err
+    assert "Traceback" not in err and len([line for line in err.splitlines() if "stopped" in line]) == 1

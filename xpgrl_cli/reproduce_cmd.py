@@ -39,7 +39,7 @@ def reproduce(
     from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from agents.runners.backends import BackendError
-    from agents.runners.evaluation import EvaluationError
+    from agents.runners.evaluation import EvaluationError, Stopped
     from reports import reproduce as plan_module
     from reports.records import RecordsError
     from reports.report import ReportError, write_report
@@ -73,4 +73,7 @@ def reproduce(
                             plan_module.notes(scenes, missing, wall, len(pending), float(results.episodes.wall_time_s.sum())))
     except (RecordsError, ReportError, EvaluationError, BackendError) as error:
         raise typer.BadParameter(str(error)) from None
+    except Stopped:
+        typer.echo(f"stopped by SIGTERM; the finished episodes are in {records}: run the same command to resume", err=True)
+        raise typer.Exit(143) from None
     typer.echo(f"evaluated in {wall / 60:.1f} min; report in {path}")
