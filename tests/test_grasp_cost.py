@@ -1,0 +1,137 @@
+"""What a failed grasp costs: the table's arithmetic, the suite refusal, resuming, and an exact replay."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from reports.grasp_cost import cost_table, paired_difference, q_bin
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "failed_grasp_cost.py"
+
+
+@pytest.fixture(scope="module")
+def script() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("failed_grasp_cost", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _fork(scene: int, q: float, a_lifted: bool, a: bool, b: bool, objects: int = 5, motion: int = 1,
+          a_motions: int = 2, b_motions: int = 3) -> dict:
+    return {"suite_seed": 3, "objects": objects, "scene": scene, "motion": motion, "q_target": q,
+            "a_lifted_target": a_lifted, "a_success": a, "a_motions": a_motions, "b_success": b, "b_motions": b_motions}
+
+
+def test_paired_difference_is_b_minus_a_in_points_and_resamples_scenes():
+    forks = pd.DataFrame([_fork(0, 0.4, False, False, True), _fork(0, 0.8, True, True, True, motion=2),
+                          _fork(1, 0.95, True, True, False), _fork(2, 0.6, False, False, True)])
+    difference, low, high = paired_difference(forks, resamples=500, seed=1)
+    assert difference == pytest.approx(100 * (1 + 0 - 1 + 1) / 4)
+    assert -100 <= low <= difference <= high <= 100
+    assert paired_difference(forks, resamples=500, seed=1) == (difference, low, high)  # seeded
+    # One scene: every resample is the same scene, so the interval collapses on the mean.
+    same_scene = forks.assign(scene=0)
+    assert paired_difference(same_scene, resamples=200)[1:] == (pytest.approx(25.0), pytest.approx(25.0))
+
+
+def test_bins_are_left_closed():
+    assert list(q_bin(pd.Series([0.1, 0.5, 0.7, 0.89, 0.9, 1.0]))) == ["<0.5", "0.5-0.7", "0.7-0.9", "0.7-0.9",
+                                                                        ">=0.9", ">=0.9"]
+
+
+def test_table_rows_for_every_fork_and_for_failed_grasps():
+    forks = pd.DataFrame([
+        _fork(0, 0.4, False, False, True, b_motions=5),               # failed grasp, deferring solves it
+        _fork(1, 0.6, False, True, False, a_motions=6),               # failed grasp, solved anyway; B fails
+        _fork(2, 0.95, True, True, True, objects=10, a_motions=1, b_motions=2),
+        _fork(3, 0.92, True, True, False, objects=10, a_motions=3),
+    ])
+    table = cost_table(forks, resamples=200).set_index(["subset", "by", "group"])
+    every = table.loc[("all forks", "all", "all")]
+    assert (every.forks, every.scenes, every.a_success, every.b_success) == (4, 4, 75.0, 50.0)
+    assert every.b_minus_a == pytest.approx(-25.0) and (every.only_a, every.only_b) == (2, 1)
+    assert every.a_motions == pytest.approx((6 + 1 + 3) / 3) and every.b_motions == pytest.approx((5 + 2) / 2)
+    failed = table.loc[("A's grasp failed", "all", "all")]
+    assert (failed.forks, failed.a_success, failed.b_success, failed.b_minus_a) == (2, 50.0, 50.0, 0.0)
+    assert table.loc[("all forks", "q_target", ">=0.9")].forks == 2
+    assert table.loc[("all forks", "objects", "10")].b_minus_a == pytest.approx(-50.0)
+    assert ("A's grasp failed", "objects", "10") not in table.index  # empty groups are left out
+    assert np.isnan(table.loc[("A's grasp failed", "q_target", "<0.5")].a_motions)  # no success to average
+
+
+def test_the_test_suite_is_refused_in_one_line(script, tmp_path, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        script.main(["--suite-seed", "6", "--out", str(tmp_path / "forks.jsonl")])
+    assert str(stopped.value.code).startswith("error: suite seed 6 is the test suite")
+    assert "\n" not in str(stopped.value.code) and not list(tmp_path.iterdir())
+
+
+def test_bad_counts_are_one_line_errors(script, tmp_path):
+    with pytest.raises(SystemExit) as stopped:
+        script.main(["--objects", "5,x", "--out", str(tmp_path / "forks.jsonl")])
+    assert str(stopped.value.code).startswith("error: --objects")
+
+
+def test_a_rerun_plays_only_the_missing_forks(script, tmp_path, monkeypatch):
+    config = script.config_hash({"image_size": (160, 120)})
+    steps = [{"step": k, "q_target": q, "branch": "grasp_target" if q else "next_best_view"}
+             for k, q in ((1, 0.0), (2, 0.7), (3, 0.9))]
+    original = {"suite_seed": 3, "objects": 3, "scene": 0, "steps": steps, "config_hash": config}
+    (tmp_path / "episodes.jsonl").write_text(json.dumps(original) + "\n")
+    done = _fork(0, 0.7, False, False, True, objects=3, motion=2) | {"replay_exact": True, "config_hash": config}
+    (tmp_path / "forks.jsonl").write_text(json.dumps(done) + '\n{"torn')  # a killed run's last line
+    forked = []
+
+    def fork(self, episode: dict, motion: int) -> dict:
+        forked.append(motion)
+        return _fork(0, 0.9, True, True, True, objects=3, motion=motion) | {"replay_exact": True}
+
+    monkeypatch.setattr(script.Forker, "play", lambda *a, **k: pytest.fail("the original is recorded"))
+    monkeypatch.setattr(script.Forker, "fork", fork)
+    arguments = ["--objects", "3", "--scenes", "1", "--image-size", "160x120", "--out", str(tmp_path / "forks.jsonl")]
+    script.main(arguments)
+    assert forked == [3]  # motion 1 had no target candidate; motion 2 was done
+    assert [row["motion"] for row in script.read_jsonl(tmp_path / "forks.jsonl")] == [2, 3]
+    script.main(arguments)  # everything done: nothing is played
+    assert forked == [3]
+    assert pd.read_csv(tmp_path / "cost.csv").forks.iloc[0] == 2
+
+
+def test_rows_of_another_configuration_or_script_are_refused(script, tmp_path):
+    row = _fork(0, 0.7, True, True, True) | {"replay_exact": True, "config_hash": "other"}
+    (tmp_path / "forks.jsonl").write_text(json.dumps(row) + "\n")
+    with pytest.raises(SystemExit) as stopped:
+        script.main(["--objects", "3", "--scenes", "1", "--out", str(tmp_path / "forks.jsonl")])
+    assert "configuration other" in str(stopped.value.code)
+    (tmp_path / "forks.jsonl").write_text(json.dumps({"objects": 3}) + "\n")
+    with pytest.raises(SystemExit) as stopped:
+        script.main(["--objects", "3", "--scenes", "1", "--out", str(tmp_path / "forks.jsonl")])
+    assert "line 1: not a row of this script" in str(stopped.value.code)
+
+
+def test_a_replay_reaches_the_recorded_decision_exactly(script):
+    forker = script.Forker(suite_seed=3, image_size=(160, 120))
+    try:
+        original = forker.play(3, 1)  # remove an occluder, then grasp the target at motion 2
+        motion = script.fork_motions(original)[0]
+        replay = forker.play(3, 1, (motion, script.Branch.NEXT_BEST_VIEW))
+        row = forker.fork(original, motion)
+    finally:
+        forker.close()
+    assert motion > 1  # something to replay before the fork
+    assert replay["steps"][motion - 1]["q_target"] == original["steps"][motion - 1]["q_target"] > 0
+    assert replay["steps"][motion - 1]["branch"] == "next_best_view" != original["steps"][motion - 1]["branch"]
+    assert script.replay_matches(original, replay, motion) and row["replay_exact"]
+    tampered = replay | {"digests": ["0" * 64, *replay["digests"][1:]]}
+    assert not script.replay_matches(original, tampered, motion)
