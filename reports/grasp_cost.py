@@ -13,6 +13,9 @@ import pandas as pd
 
 Q_EDGES = (0.0, 0.5, 0.7, 0.9, np.inf)
 Q_LABELS = ("<0.5", "0.5-0.7", "0.7-0.9", ">=0.9")
+MOTION_EDGES = (1, 2, 5, 10, 11)
+MOTION_LABELS = ("1", "2-4", "5-9", "10")
+"""Bins of the forked motion; at the last one (10) a camera move can no longer be followed by a grasp."""
 SCENE_KEY = ["suite_seed", "objects", "scene"]
 SUBSETS = {"all forks": None, "A's grasp failed": "failed"}
 """Row subsets of the table: every fork, and the forks whose branch A grasp did not lift the target."""
@@ -21,6 +24,11 @@ SUBSETS = {"all forks": None, "A's grasp failed": "failed"}
 def q_bin(q_target: pd.Series) -> pd.Series:
     """The Q_target bin of each fork (left-closed: 0.5 is in 0.5-0.7)."""
     return pd.cut(q_target, Q_EDGES, right=False, labels=Q_LABELS)
+
+
+def motion_bin(motion: pd.Series) -> pd.Series:
+    """The bin of each fork's motion index (1-based)."""
+    return pd.cut(motion, MOTION_EDGES, right=False, labels=MOTION_LABELS)
 
 
 def paired_difference(forks: pd.DataFrame, resamples: int = 2000, seed: int = 0) -> tuple[float, float, float]:
@@ -50,7 +58,7 @@ def cost_row(forks: pd.DataFrame, resamples: int = 2000, seed: int = 0) -> dict[
 
 
 def cost_table(forks: pd.DataFrame, resamples: int = 2000, seed: int = 0) -> pd.DataFrame:
-    """`cost_row` for every fork and for A's failures, overall, per Q_target bin and per object count.
+    """`cost_row` for every fork and for A's failures, overall, per Q_target bin, object count and motion bin.
 
     Columns: subset, by, group, then `cost_row`'s. Empty groups are left out.
     """
@@ -60,7 +68,8 @@ def cost_table(forks: pd.DataFrame, resamples: int = 2000, seed: int = 0) -> pd.
         if chosen.empty:
             continue
         rows.append({"subset": subset, "by": "all", "group": "all"} | cost_row(chosen, resamples, seed))
-        for by, keys in (("q_target", q_bin(chosen.q_target)), ("objects", chosen.objects)):
+        groupings = (("q_target", q_bin(chosen.q_target)), ("objects", chosen.objects), ("motion", motion_bin(chosen.motion)))
+        for by, keys in groupings:
             for group, part in chosen.groupby(keys, observed=True, sort=True):
                 rows.append({"subset": subset, "by": by, "group": str(group)} | cost_row(part, resamples, seed))
     return pd.DataFrame(rows)

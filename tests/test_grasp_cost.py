@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from reports.grasp_cost import cost_table, paired_difference, q_bin
+from reports.grasp_cost import cost_table, motion_bin, paired_difference, q_bin
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "failed_grasp_cost.py"
 
@@ -50,6 +50,10 @@ def test_bins_are_left_closed():
                                                                         ">=0.9", ">=0.9"]
 
 
+def test_motion_bins_set_the_last_motion_apart():
+    assert list(motion_bin(pd.Series([1, 2, 4, 5, 9, 10]))) == ["1", "2-4", "2-4", "5-9", "5-9", "10"]
+
+
 def test_table_rows_for_every_fork_and_for_failed_grasps():
     forks = pd.DataFrame([
         _fork(0, 0.4, False, False, True, b_motions=5),               # failed grasp, deferring solves it
@@ -66,6 +70,7 @@ def test_table_rows_for_every_fork_and_for_failed_grasps():
     assert (failed.forks, failed.a_success, failed.b_success, failed.b_minus_a) == (2, 50.0, 50.0, 0.0)
     assert table.loc[("all forks", "q_target", ">=0.9")].forks == 2
     assert table.loc[("all forks", "objects", "10")].b_minus_a == pytest.approx(-50.0)
+    assert table.loc[("all forks", "motion", "1")].forks == 4
     assert ("A's grasp failed", "objects", "10") not in table.index  # empty groups are left out
     assert np.isnan(table.loc[("A's grasp failed", "q_target", "<0.5")].a_motions)  # no success to average
 
