@@ -1,7 +1,7 @@
 """What a failed target grasp costs: success from matched states after trying the grasp vs after a camera move.
 
 Usage: python scripts/failed_grasp_cost.py [--objects 5,10,15,20] [--scenes 20] [--suite-seed 3]
-           [--image-size 640x480] [--out runs/grasp-cost/forks.jsonl]
+           [--image-size 640x480] [--out runs/grasp-cost/forks.jsonl] [--up-to-motion 10]
 
 `fixed-threshold` (learned scorer, its tuned 0.3 / 0.3) plays scenes 0..N-1 of the suite at each object
 count. Every decision whose target has a grasp candidate (Q_target > 0) is forked: branch A executes
@@ -17,7 +17,8 @@ and the forked decision's scores must be equal, bit for bit. A fork that fails t
 with `replay_exact` false and left out of the table.
 
 Originals go to `episodes.jsonl` and forks to --out, one JSON line each, beside the table (`cost.csv`);
-a rerun skips the forks already there. Run it on an analysis suite (3); the test suite (6) is refused.
+a rerun skips the forks already there. --up-to-motion N tabulates only the forks at motions 1..N.
+Run it on an analysis suite (3); the test suite (6) is refused.
 """
 
 from __future__ import annotations
@@ -232,6 +233,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--suite-seed", type=int, default=3)
     parser.add_argument("--image-size", default="640x480", help="WIDTHxHEIGHT of the camera")
     parser.add_argument("--out", type=Path, default=Path("runs/grasp-cost/forks.jsonl"))
+    parser.add_argument("--up-to-motion", type=int, default=10, help="tabulate the forks at motions 1..N only")
     parser.add_argument("--seed", type=int, default=0, help="of the bootstrap")
     return parser.parse_args(argv)
 
@@ -282,9 +284,11 @@ def run(args: argparse.Namespace) -> pd.DataFrame:
                       f"{'' if row['replay_exact'] else ', REPLAY INEXACT'}", flush=True)
     finally:
         forker.close()
-    forks = pd.DataFrame([r for r in fork_rows if (r["suite_seed"], r["objects"], r["scene"]) in planned])
+    forks = pd.DataFrame([r for r in fork_rows if (r["suite_seed"], r["objects"], r["scene"]) in planned
+                          and r["motion"] <= args.up_to_motion])
     if forks.empty:
-        raise InputError("no forks: no decision of the planned episodes had a target grasp candidate")
+        raise InputError(f"no forks: no decision of the planned episodes up to motion {args.up_to_motion} had a "
+                         "target grasp candidate")
     inexact = int((~forks.replay_exact).sum())
     if inexact:
         print(f"note: {inexact} of {len(forks)} forks did not replay exactly; left out", file=sys.stderr)

@@ -111,6 +111,8 @@ def test_a_rerun_plays_only_the_missing_forks(script, tmp_path, monkeypatch):
     script.main(arguments)  # everything done: nothing is played
     assert forked == [3]
     assert pd.read_csv(tmp_path / "cost.csv").forks.iloc[0] == 2
+    script.main([*arguments, "--up-to-motion", "2"])  # the table of the early forks only
+    assert pd.read_csv(tmp_path / "cost.csv").forks.iloc[0] == 1 and forked == [3]
 
 
 def test_rows_of_another_configuration_or_script_are_refused(script, tmp_path):
