@@ -46,8 +46,8 @@ from agents.thresholds.references import FixedThresholdAgent  # noqa: E402
 from agents.thresholds.wrappers import ThresholdEnv  # noqa: E402
 from perception.frame import Frame  # noqa: E402
 from reports.grasp_cost import cost_table  # noqa: E402
+from reports.suites import refusal  # noqa: E402
 
-TEST_SUITE = 6
 MATCHED = ("step", "action", "q_target", "q_occlude", "target_visible_px", "failed_grasps", "branch", "acted_on",
            "action_succeeded", "lifted", "removed", "displaced", "reason")
 """Step fields a replay must reproduce before the fork (and the decision's scores at it)."""
@@ -240,8 +240,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def checked(args: argparse.Namespace) -> tuple[list[int], tuple[int, int]]:
     """The object counts and image size; InputError for the test suite or malformed values."""
-    if args.suite_seed == TEST_SUITE:
-        raise InputError(f"suite seed {TEST_SUITE} is the test suite; measure on an analysis suite (3)")
+    if error := refusal(args.suite_seed, "measure on an analysis suite (3)"):
+        raise InputError(error)
     try:
         counts = [int(n) for n in args.objects.split(",")]
         width, height = (int(v) for v in args.image_size.lower().split("x"))

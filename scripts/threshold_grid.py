@@ -35,8 +35,10 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--out", type=Path, default=Path("runs/threshold-grid"))
     args = parser.parse_args()
-    if args.suite_seed == 0:
-        sys.exit("error: suite seed 0 is the test suite; tune on a validation suite")
+    from reports.suites import refusal
+
+    if error := refusal(args.suite_seed, "tune on a validation suite (1)"):
+        sys.exit(f"error: {error}")
     from agents.runners.evaluation import evaluate
     from reports.threshold_grid import grid_table, load_grid, setting_folder
 

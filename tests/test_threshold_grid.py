@@ -25,3 +25,17 @@ def test_the_winner_is_the_first_row_and_failing_fast_does_not_win():
     assert table.set_index(["tau1", "tau2"]).loc[(0.3, 0.5), "mean_efficiency_at_limit"] == 50 / 6
     assert table.set_index(["tau1", "tau2"]).loc[(0.3, 0.5), "mean_efficiency"] > table.iloc[0].mean_efficiency
     assert list(table.mean_efficiency_at_limit) == sorted(table.mean_efficiency_at_limit, reverse=True)
+
+
+def test_the_grid_refuses_the_test_suite():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from reports.suites import FINAL_TEST_SUITE_SEED
+
+    repo = Path(__file__).resolve().parents[1]
+    result = subprocess.run([sys.executable, "scripts/threshold_grid.py", "--suite-seed", str(FINAL_TEST_SUITE_SEED)],
+                            cwd=repo, capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0 and "is the test suite" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
