@@ -64,6 +64,8 @@ def test_training_saves_resumes_and_reloads_identically(run):
     assert (newest / REPLAY).is_file() and (newest / TRAINER).is_file() and (newest / "qmap.optimizer.safetensors").is_file()
     assert not (out / "checkpoints" / "step_000003" / REPLAY).exists()  # only the newest keeps the training state
     assert json.loads((newest / TRAINER).read_text())["step"] == 6
+    sessions = json.loads((out / "final" / "provenance.json").read_text())["sessions"]
+    assert [(s["resumed_from"], s["steps"]) for s in sessions] == [(0, 3), (3, 6)]  # both sessions, in order
     replay = safetensors.numpy.load_file(newest / REPLAY)
     assert len(replay["qmap.surprise"]) >= 6  # every transition (VPG adds hindsight rows) survived the resume
     # final/ holds the same networks as the newest periodic checkpoint, and only what inference needs.

@@ -54,7 +54,8 @@ def test_resume_continues_from_the_checkpoint(run):
     assert {float(v) for k, v in adam.items() if k.endswith(".step")} == {16.0}
     assert not (out / "checkpoints" / "step_000064" / OPTIMIZER).exists()  # only the newest keeps Adam's state
     assert len((out / "command.txt").read_text().splitlines()) == 2
-    assert json.loads((out / "provenance.json").read_text())["resumed_from"] == 64
+    record = json.loads((out / "provenance.json").read_text())
+    assert record["resumed_from"] == 64 and [(s["resumed_from"], s["steps"]) for s in record["sessions"]] == [(0, 64), (64, 128)]
 
 
 @pytest.mark.slow
@@ -119,6 +120,19 @@ def test_a_folder_of_another_run_is_refused(run, change, names):
     with pytest.raises(TrainingError, match=f"different run \\({names} differ") as info:
         train(**kwargs)
     assert "\n" not in str(info.value) and _snapshot(out) == before
+
+
+def test_sessions_keep_every_resumed_session_once():
+    from agents.runners.training import with_sessions
+
+    old = {"command": "a", "commit": "c1", "resumed_from": 0, "steps": 300, "date": "d1", "wall_time_s": 5.0}
+    second = with_sessions({"command": "b", "commit": "c2", "resumed_from": 300, "steps": 600, "date": "d2"}, old)
+    assert [(s["command"], s["commit"], s["steps"]) for s in second["sessions"]] == [("a", "c1", 300), ("b", "c2", 600)]
+    again = with_sessions({"command": "b", "commit": "c2", "resumed_from": 300, "steps": 900, "date": "d3"}, old)
+    assert [s["steps"] for s in again["sessions"]] == [300, 900]  # a session's later saves replace its earlier ones
+    third = with_sessions({"command": "c", "commit": "c3", "resumed_from": 900, "steps": 1200, "date": "d4"}, again)
+    assert [s["command"] for s in third["sessions"]] == ["a", "b", "c"]
+    assert with_sessions({"command": "x", "resumed_from": 0, "steps": 5}, None)["sessions"][0]["command"] == "x"
 
 
 @pytest.mark.parametrize("kwargs, error, message", [

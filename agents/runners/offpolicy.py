@@ -45,10 +45,11 @@ from agents.runners.training import (
     git_commit,
     latest_checkpoint,
     library_versions,
+    with_sessions,
 )
 
 VALIDATION_SUITE_SEED = 1
-"""Suite of the validation scenes: not the test suite (0), not the training suite."""
+"""Suite of the validation scenes: not the test suite (`reports.suites`), not the training suite."""
 VALIDATION_FILE = "validation.csv"
 CURVE_FILE = "learning_curve.png"
 
@@ -141,6 +142,8 @@ class _Session:
         self.start = time.perf_counter()
         latest = latest_checkpoint(out_dir)
         self.resumed_from = 0 if latest is None else latest[0]
+        record = None if latest is None else latest[1] / "provenance.json"
+        self.previous_provenance = json.loads(record.read_text()) if record is not None and record.is_file() else None
         if latest is None:
             self.agent = agent_cls(seed=config.seed, untrained=True)
             self.learners = self.agent.learners()
@@ -268,10 +271,11 @@ class _Session:
         """A periodic checkpoint with everything needed to resume, or final/ with the networks only."""
         step = int(self.counters["step"])
         wall = float(self.counters.get("previous_wall_time_s", 0.0)) + time.perf_counter() - self.start
-        record = {"command": self.command, "agent": self.config.agent, "seed": self.config.seed, "steps": step,
-                  "resumed_from": self.resumed_from, "trainer": "offpolicy", "commit": git_commit(),
-                  "versions": library_versions(), "wall_time_s": round(wall, 3),
-                  "date": pd.Timestamp.now(tz="UTC").isoformat(timespec="seconds")}
+        record = with_sessions({"command": self.command, "agent": self.config.agent, "seed": self.config.seed,
+                                "steps": step, "resumed_from": self.resumed_from, "trainer": "offpolicy",
+                                "commit": git_commit(), "versions": library_versions(), "wall_time_s": round(wall, 3),
+                                "date": pd.Timestamp.now(tz="UTC").isoformat(timespec="seconds")},
+                               self.previous_provenance)
         (self.out_dir / "provenance.json").write_text(json.dumps(record, indent=2) + "\n")
         settings = self.agent.trainer_settings() | {"steps": step}
         if final:

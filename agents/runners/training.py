@@ -247,6 +247,7 @@ def _run(config: RunConfig, steps: int, checkpoint_every: int, out_dir: Path, co
     try:
         venv = vec = VecNormalize(make_vec_env(config), norm_obs=True, norm_reward=True, gamma=config.ppo.gamma)
         previous_wall = 0.0  # wall time of the earlier sessions
+        previous_record = None
         if latest is None:
             model = build_model(vec, config.ppo, config.network, seed=session_seed)
         else:
@@ -254,11 +255,13 @@ def _run(config: RunConfig, steps: int, checkpoint_every: int, out_dir: Path, co
             model = checkpoint.model
             checkpoint.normalization.restore(vec)
             previous_wall = float(checkpoint.provenance.get("wall_time_s", 0.0))
+            previous_record = dict(checkpoint.provenance)
         model.set_logger(configure(str(out_dir / "logs" / f"from_{done:06d}"), ["csv", "tensorboard"]))
 
         def save(final: bool = False) -> Path:
             """A periodic checkpoint of the model now (with Adam's state), or the final one (without)."""
-            record = provenance(command, config, steps, model.num_timesteps, previous_wall + time.perf_counter() - start, done)
+            record = provenance(command, config, steps, model.num_timesteps, previous_wall + time.perf_counter() - start, done,
+                                previous_record)
             (out_dir / "provenance.json").write_text(json.dumps(record, indent=2) + "\n")
             folder = out_dir / "final" if final else out_dir / "checkpoints" / f"step_{model.num_timesteps:06d}"
             saved = save_checkpoint(folder, config.agent, model, Normalization.from_vec_normalize(vec), config.ppo,
@@ -345,16 +348,30 @@ def library_versions() -> dict[str, str]:
     return versions
 
 
+SESSION_KEYS = ("command", "commit", "resumed_from", "steps", "date")
+"""What `sessions` in a provenance record keeps of each training session of a run."""
+
+
+def with_sessions(record: dict[str, Any], previous: dict[str, Any] | None) -> dict[str, Any]:
+    """`record` with `sessions`: every session of the run so far (from `previous`, the record of the
+    checkpoint this session resumed), this one last, so a resumed run names each command and commit."""
+    earlier = list(previous.get("sessions", [])) if previous else []
+    if previous and not earlier:  # a record written before sessions were kept: its own session
+        earlier = [{k: previous.get(k) for k in SESSION_KEYS}]
+    earlier = [s for s in earlier if int(s.get("resumed_from") or 0) < int(record["resumed_from"])]
+    return record | {"sessions": [*earlier, {k: record.get(k) for k in SESSION_KEYS}]}
+
+
 def provenance(command: str, config: RunConfig, steps_requested: int, steps_done: int, wall_time_s: float,
-               resumed_from: int) -> dict[str, Any]:
-    """How a checkpoint or run came about."""
-    return {
+               resumed_from: int, previous: dict[str, Any] | None = None) -> dict[str, Any]:
+    """How a checkpoint or run came about (`previous`: the record of the checkpoint it resumed)."""
+    return with_sessions({
         "command": command, "agent": config.agent, "seed": config.seed, "steps": int(steps_done),
         "steps_requested": steps_requested, "resumed_from": resumed_from, "n_envs": config.n_envs,
         "commit": git_commit(), "versions": library_versions(), "wall_time_s": round(wall_time_s, 3),
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": {"platform": platform.platform(), "cpus": len(os.sched_getaffinity(0))},
-    }
+    }, previous)
 
 
 class TrainingCallback(BaseCallback):
