@@ -222,10 +222,13 @@ def test_eval_plays_two_scenes_with_the_shipped_weights_and_records_the_decision
     assert set(steps.action) <= {"grasp", "push", "remove"}
 
 
-def test_shipped_checkpoints_come_from_one_training_commit():
+def test_shipped_checkpoints_are_the_documented_training_runs():
+    # README "Training budget": HPL and MPGNet at one commit for 1,800 steps; VPG, whose curve still rose,
+    # resumed to 4,200 (its last session started at 3,000) at a later commit with the same pixel-wise code.
     provenance = {name: json.loads((SHIPPED_CHECKPOINTS / name / "provenance.json").read_text()) for name in BASELINES}
-    assert len({p["commit"] for p in provenance.values()}) == 1
-    assert {p["steps"] for p in provenance.values()} == {1800} and {p["trainer"] for p in provenance.values()} == {"offpolicy"}
+    assert provenance["hierarchical"]["commit"] == provenance["mpgnet"]["commit"]
+    assert {name: p["steps"] for name, p in provenance.items()} == {"vpg": 4200, "hierarchical": 1800, "mpgnet": 1800}
+    assert provenance["vpg"]["resumed_from"] == 3000 and {p["trainer"] for p in provenance.values()} == {"offpolicy"}
     for name in BASELINES:
         files = [p for p in (SHIPPED_CHECKPOINTS / name).iterdir() if p.suffix in (".json", ".safetensors")]
         assert sum(p.stat().st_size for p in files) <= 10 * 2**20
