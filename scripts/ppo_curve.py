@@ -1,0 +1,96 @@
+"""A PPO run's learning curve on a validation suite: every periodic checkpoint evaluated on the same scenes.
+
+Usage: python scripts/ppo_curve.py RUN [--scenes 10] [--objects 5,10,15,20] [--suite-seed 1] [--workers 1] [--out DIR]
+
+RUN is an `xpgrl train` folder of a PPO agent (`xpgrl`, `xpgrl-no-pg`, `xpgrl-no-nbv`). Each of its
+`checkpoints/step_XXXXXX/` (and `final/`) plays scenes 0..N-1 of the suite at every object count
+into DIR/step_XXXXXX/ (default DIR: RUN/validation), resumably: a rerun evaluates only what is new.
+Writes DIR/curve.csv (per checkpoint: episodes, success %, mean motions, efficiency at the limit and
+the share of motions that were infeasible, the No-PG ablation's failure) and DIR/learning_curve.png.
+The off-policy baselines validate while they train; PPO's curve is made afterwards, so the budget
+question ("has the curve flattened?") is answered on scenes training never saw. Refuses the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from reports.metrics import metrics
+from reports.suites import refusal
+
+STEP = re.compile(r"step_(\d{6,})")
+PPO_AGENTS = ("xpgrl", "xpgrl-no-pg", "xpgrl-no-nbv")
+
+
+def checkpoints(run: Path) -> list[tuple[int, Path]]:
+    """(steps, folder) of every periodic checkpoint and of final/, by steps; ValueError if RUN is not a PPO run."""
+    config = run / "config.json"
+    if not config.is_file():
+        raise ValueError(f"{run} is not an `xpgrl train` run folder (no config.json)")
+    agent = json.loads(config.read_text()).get("agent")
+    if agent not in PPO_AGENTS:
+        raise ValueError(f"{run} trains {agent!r}; this curve is for the PPO agents ({', '.join(PPO_AGENTS)})")
+    found = [(int(m.group(1)), p) for p in (run / "checkpoints").glob("step_*") if (m := STEP.fullmatch(p.name))]
+    final = run / "final"
+    if (final / "config.json").is_file():
+        found.append((int(json.loads((final / "config.json").read_text())["num_timesteps"]), final))
+    return sorted({steps: folder for steps, folder in sorted(found)}.items())  # final/ replaces its step's twin
+
+
+def curve_row(steps: int, episodes: pd.DataFrame) -> dict[str, float]:
+    """One point of the curve from one checkpoint's episodes."""
+    cells = metrics(episodes.assign(all="all"), by=("all",)).iloc[0]
+    return {"steps": steps, "episodes": int(cells.episodes), "success_rate": float(cells.success_rate),
+            "mean_motions": float(cells.mean_motions), "efficiency_at_limit": float(cells.efficiency_at_limit),
+            "infeasible_share": float(episodes.infeasible.sum() / episodes.motions.sum())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path)
+    parser.add_argument("--scenes", type=int, default=10)
+    parser.add_argument("--objects", default="5,10,15,20")
+    parser.add_argument("--suite-seed", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    if error := refusal(args.suite_seed, "validate on a validation suite (1)"):
+        sys.exit(f"error: {error}")
+    try:
+        counts = tuple(int(n) for n in args.objects.split(","))
+        found = checkpoints(args.run)
+    except ValueError as error:
+        sys.exit(f"error: {error}")
+    if not found:
+        sys.exit(f"error: {args.run} has no checkpoint yet")
+    from agents.runners.evaluation import EvaluationError, evaluate
+    from agents.runners.offpolicy import plot_learning_curve
+    from reports.records import load_episodes
+
+    agent = json.loads((args.run / "config.json").read_text())["agent"]
+    out = args.out or args.run / "validation"
+    rows = []
+    for steps, folder in found:
+        target = out / f"step_{steps:06d}"
+        try:
+            evaluate(agent, {"checkpoint": folder}, objects=counts, scenes=args.scenes, suite_seed=args.suite_seed,
+                     workers=args.workers, out=target, progress=False)
+        except EvaluationError as error:
+            sys.exit(f"error: {error}")
+        rows.append(curve_row(steps, load_episodes(target / "episodes.csv")))
+        print(f"step {steps}: {rows[-1]['success_rate']:.1f} % solved, {rows[-1]['mean_motions']:.2f} motions, "
+              f"{100 * rows[-1]['infeasible_share']:.1f} % of motions infeasible", flush=True)
+    curve = pd.DataFrame(rows).set_index("steps")
+    curve.to_csv(out / "curve.csv")
+    plot_learning_curve(curve, out / "learning_curve.png", f"{agent}: validation suite {args.suite_seed}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

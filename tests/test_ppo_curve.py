@@ -1,0 +1,59 @@
+"""The PPO validation curve: which folders it takes, its arithmetic, and its refusals."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def script():
+    spec = importlib.util.spec_from_file_location("ppo_curve_script", REPO / "scripts" / "ppo_curve.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(tmp_path: Path, agent: str = "xpgrl", steps: tuple[int, ...] = (1024, 2048), final: int | None = 2048) -> Path:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"agent": agent}))
+    for step in steps:
+        (run / "checkpoints" / f"step_{step:06d}").mkdir(parents=True)
+    (run / "checkpoints" / "step_12").mkdir(parents=True)  # not a checkpoint name: ignored
+    if final is not None:
+        (run / "final").mkdir()
+        (run / "final" / "config.json").write_text(json.dumps({"num_timesteps": final}))
+    return run
+
+
+def test_checkpoints_in_step_order_with_final_for_its_step(script, tmp_path):
+    run = _run(tmp_path)
+    assert script.checkpoints(run) == [(1024, run / "checkpoints" / "step_001024"), (2048, run / "final")]
+    (tmp_path / "b").mkdir()
+    with pytest.raises(ValueError, match="for the PPO agents"):
+        script.checkpoints(_run(tmp_path / "b", agent="vpg"))
+    with pytest.raises(ValueError, match="not an `xpgrl train` run folder"):
+        script.checkpoints(tmp_path / "nothing")
+
+
+def test_a_curve_point_counts_successes_motions_and_infeasible_motions(script):
+    episodes = pd.DataFrame({"success": [True, False], "motions": [2, 10], "infeasible": [0, 6]})
+    row = script.curve_row(4096, episodes)
+    assert row["steps"] == 4096 and row["episodes"] == 2 and row["success_rate"] == 50.0
+    assert row["mean_motions"] == 6.0 and row["efficiency_at_limit"] == 50.0 / 6.0 and row["infeasible_share"] == 0.5
+
+
+def test_the_test_suite_and_an_empty_run_are_refused(script, tmp_path):
+    with pytest.raises(SystemExit) as stopped:
+        script.main([str(tmp_path), "--suite-seed", "6"])
+    assert "is the test suite" in str(stopped.value.code)
+    with pytest.raises(SystemExit) as stopped:
+        script.main([str(_run(tmp_path, steps=(), final=None))])
+    assert "has no checkpoint yet" in str(stopped.value.code)
