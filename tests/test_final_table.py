@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +10,7 @@ import pytest
 
 from reports.final_table import FinalTableError, cells, markdown, paired, per_scene
 from reports.records import EPISODE_COLUMNS, append_rows
-
-REPO = Path(__file__).resolve().parents[1]
+from tests.script_modules import load_script
 
 
 def episodes(agent: str, successes: list[bool], motions: list[int], objects: int = 5, suite_seed: int = 6) -> pd.DataFrame:
@@ -61,10 +59,7 @@ def test_markdown_lays_methods_out_by_object_count():
 
 @pytest.fixture
 def script():
-    spec = importlib.util.spec_from_file_location("final_table_script", REPO / "scripts" / "final_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("final_table")
 
 
 def _folder(tmp_path: Path, name: str, agents: list[str]) -> Path:

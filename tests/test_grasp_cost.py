@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
@@ -13,18 +10,12 @@ import pandas as pd
 import pytest
 
 from reports.grasp_cost import cost_table, motion_bin, paired_difference, q_bin
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "failed_grasp_cost.py"
+from tests.script_modules import load_script
 
 
 @pytest.fixture(scope="module")
 def script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("failed_grasp_cost", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script("failed_grasp_cost")
 
 
 def _fork(scene: int, q: float, a_lifted: bool, a: bool, b: bool, objects: int = 5, motion: int = 1,

@@ -2,22 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from tests.script_modules import load_script
 
 
 @pytest.fixture
 def script():
-    spec = importlib.util.spec_from_file_location("ppo_curve_script", REPO / "scripts" / "ppo_curve.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("ppo_curve")
 
 
 def _run(tmp_path: Path, agent: str = "xpgrl", steps: tuple[int, ...] = (1024, 2048), final: int | None = 2048) -> Path:
