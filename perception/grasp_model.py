@@ -71,6 +71,11 @@ class ModelConfig:
     patch: tuple[int, float, float] = (PATCH_SIZE, PATCH_HALF_WIDTH, DEPTH_RANGE)
     """(cells, half width m, depth range m) the patches were built with."""
     weights_sha256: str = ""
+    episode_target: tuple[float, float] = (1.0, 0.0)
+    """(slope, offset) applied to the Platt log-odds of target grasps, fitted on grasps executed in
+    training-suite episodes (`perception.episode_calibration`); (1, 0) leaves them as they are."""
+    episode_other: tuple[float, float] = (1.0, 0.0)
+    """The same for grasps on any other object (the removals)."""
 
 
 class LearnedGraspScorer:
@@ -86,15 +91,22 @@ class LearnedGraspScorer:
             return self.net(torch.as_tensor(images, dtype=torch.float32),
                             torch.as_tensor(scalars, dtype=torch.float32)).numpy().astype(np.float64)
 
-    def probabilities(self, images: np.ndarray, scalars: np.ndarray) -> np.ndarray:
+    def probabilities(self, images: np.ndarray, scalars: np.ndarray, is_target: np.ndarray | None = None,
+                      ) -> np.ndarray:
+        """Lift probabilities: Platt scaling of the logits (isolated attempts), then, when `is_target`
+        says which inputs are target grasps, the episode calibration of each kind."""
         z = self.config.platt_slope * self.logits(images, scalars) + self.config.platt_offset
+        if is_target is not None:
+            (ts, to), (os_, oo) = self.config.episode_target, self.config.episode_other
+            z = np.where(np.asarray(is_target, dtype=bool), ts * z + to, os_ * z + oo)
         return 1.0 / (1.0 + np.exp(-z))
 
     def score(self, frame: Frame, grasps: Sequence[Grasp]) -> np.ndarray:
-        """(N,) probabilities that each grasp lifts its object."""
+        """(N,) probabilities that each grasp lifts its object, as executed in an episode."""
         if not grasps:
             return np.zeros(0)
-        return self.probabilities(*grasp_patches(frame, grasps))
+        is_target = np.array([g.object_id == frame.target_id for g in grasps])
+        return self.probabilities(*grasp_patches(frame, grasps), is_target=is_target)
 
     def save(self, folder: Path, provenance: dict | None = None) -> None:
         """Write weights, config (with the weights' hash) and provenance into `folder`."""

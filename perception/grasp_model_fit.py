@@ -79,7 +79,7 @@ def fit_scorer(data: dict[str, np.ndarray], seed: int = 0,
     assert best_state is not None
     net.load_state_dict(best_state)
     scorer = LearnedGraspScorer(net, ModelConfig(width=settings.width, hidden=settings.hidden))
-    slope, offset = _platt(scorer.logits(data["image"][calib.numpy()], data["scalars"][calib.numpy()]),
+    slope, offset = platt_fit(scorer.logits(data["image"][calib.numpy()], data["scalars"][calib.numpy()]),
                            data["lifted"][calib.numpy()])
     scorer = LearnedGraspScorer(net, ModelConfig(width=settings.width, hidden=settings.hidden,
                                                  platt_slope=slope, platt_offset=offset))
@@ -88,14 +88,28 @@ def fit_scorer(data: dict[str, np.ndarray], seed: int = 0,
     return scorer, log
 
 
-def _platt(logits: np.ndarray, labels: np.ndarray, l2: float = 1e-3, iterations: int = 50) -> tuple[float, float]:
-    """Slope and offset of p = sigmoid(slope * logit + offset), by Newton's method on the log-loss."""
+def platt_fit(logits: np.ndarray, labels: np.ndarray, l2: float = 1e-3, iterations: int = 50) -> tuple[float, float]:
+    """Slope and offset of p = sigmoid(slope * logit + offset), by damped Newton's method on the log-loss.
+
+    The step is halved until the loss falls: from the identity start, saturated probabilities make the
+    Hessian tiny and a full Newton step overshoots and diverges.
+    """
     x = np.column_stack([logits, np.ones_like(logits)])
     y = labels.astype(np.float64)
+
+    def loss(w: np.ndarray) -> float:
+        z = x @ w
+        return float(np.sum(np.logaddexp(0.0, z) - y * z) + 0.5 * l2 * w @ w)
+
     w = np.array([1.0, 0.0])
     for _ in range(iterations):
         p = 1.0 / (1.0 + np.exp(-(x @ w)))
         gradient = x.T @ (p - y) + l2 * w
         hessian = (x * (p * (1 - p))[:, None]).T @ x + l2 * np.eye(2)
-        w -= np.linalg.solve(hessian, gradient)
+        step, current = np.linalg.solve(hessian, gradient), loss(w)
+        while loss(w - step) > current and np.abs(step).max() > 1e-12:
+            step = step / 2
+        w = w - step
+        if np.abs(step).max() < 1e-10:
+            break
     return float(w[0]), float(w[1])

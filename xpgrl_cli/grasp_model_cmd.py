@@ -1,7 +1,8 @@
-"""`xpgrl grasp-model collect|fit`: the learned grasp scorer's self-supervised data, and fitting it."""
+"""`xpgrl grasp-model collect|fit|judge|recalibrate`: the learned grasp scorer's data, its fit, how it did in episodes."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated
 
@@ -140,3 +141,91 @@ def judge(
     for row in table.itertuples():
         typer.echo(f"{row.kind:>12}: {row.grasps} executed, {100 * row.lift_rate:.0f}% lifted, AUROC {row.auroc:.3f}, "
                    f"ECE {row.ece:.3f}, Brier {row.brier:.3f}")
+
+
+@app.command("recalibrate")
+def recalibrate(
+    records: Annotated[list[Path], typer.Option("--records", help="Eval folders of training-suite episodes whose "
+                                                                   "steps.csv to read (repeatable).")],
+    model: Annotated[str, typer.Option(help="The model the records were scored with: learned (shipped) or a folder.")]
+        = "learned",
+    out: Annotated[Path, typer.Option(help="Folder for the recalibrated model (same weights, new episode maps).")] =
+        Path("runs/grasp-model-episode"),
+) -> None:
+    """Refit the learned scorer's episode calibration on grasps agents executed in training-suite episodes.
+
+    The executed grasp is the best of many candidates, so its isolated-attempt probability over-states
+    its chance; one slope and offset per kind (target grasps, removals) on the log-odds corrects that
+    and keeps every ranking.
+    """
+    writable_dir(out)
+    import datetime
+    import shlex
+
+    import pandas as pd
+
+    from agents.runners.training import git_commit, library_versions
+    from perception.episode_calibration import fit_episode_calibration, recalibrated
+    from perception.grasp_model import PROVENANCE, SHIPPED_MODEL, GraspModelError, load_scorer
+    from perception.task import TRAIN_SUITE_SEED
+    from reports.calibration import expected_calibration_error, plot_reliability, reliability
+    from reports.grasp_outcomes import executed_grasps
+    from reports.records import RecordsError, load_steps
+    from xpgrl_cli.options import staged_output
+
+    folder = SHIPPED_MODEL if model == "learned" else Path(model)
+    try:
+        scorer = load_scorer(folder)
+    except GraspModelError as error:
+        raise typer.BadParameter(str(error)) from None
+    frames = []
+    for records_folder in records:
+        path = records_folder / "steps.csv"
+        if not path.is_file():
+            raise typer.BadParameter(f"{path} does not exist")
+        try:
+            steps = load_steps(path)
+        except RecordsError as error:
+            raise typer.BadParameter(str(error)) from None
+        if "scorer" not in steps.columns:
+            raise typer.BadParameter(f"{path} does not say which scorer scored its grasps (no scorer column)")
+        used = {str(s) for s in steps.scorer.dropna().unique()}
+        if {(SHIPPED_MODEL if s == "learned" else Path(s)).resolve() for s in used} != {folder.resolve()}:
+            raise typer.BadParameter(f"{path} was scored by {', '.join(sorted(used))}, not by {model}")
+        seeds = {int(s) for s in steps.suite_seed.unique()}
+        if seeds != {TRAIN_SUITE_SEED}:
+            raise typer.BadParameter(f"{path} plays suite seeds {sorted(seeds)}; recalibrate on the training suite "
+                                     f"({TRAIN_SUITE_SEED}) only")
+        frames.append(executed_grasps(steps))
+    grasps = pd.concat(frames, ignore_index=True)
+    scores, lifted = grasps.score.to_numpy(float), grasps.lifted_it.to_numpy(bool)
+    is_target = (grasps.kind == "target grasp").to_numpy()
+    try:
+        config = fit_episode_calibration(scorer.config, scores, is_target, lifted)
+    except ValueError as error:
+        raise typer.BadParameter(str(error)) from None
+    after = recalibrated(scores, is_target, scorer.config, config)
+    fit_figures = {}
+    for kind, mask in (("target", is_target), ("other", ~is_target)):
+        fit_figures[kind] = {"grasps": int(mask.sum()), "lift_rate": round(float(lifted[mask].mean()), 4),
+                             "ece_before": round(expected_calibration_error(scores[mask], lifted[mask]), 4),
+                             "ece_after": round(expected_calibration_error(after[mask], lifted[mask]), 4)}
+    old_provenance = json.loads((folder / PROVENANCE).read_text()) if (folder / PROVENANCE).is_file() else {}
+    provenance = {**old_provenance, "episode_calibration": {
+        "command": shlex.join(["xpgrl", "grasp-model", "recalibrate", *[a for r in records for a in ("--records", str(r))],
+                               "--model", model, "--out", str(out)]),
+        "recalibrated_from": str(model), "episode_target": list(config.episode_target),
+        "episode_other": list(config.episode_other), "fit_on": fit_figures, "commit": git_commit(),
+        "versions": library_versions(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}}
+    scorer.config = config
+    with staged_output(out) as scratch:
+        scorer.save(scratch, provenance)
+        for kind, mask in (("target", is_target), ("other", ~is_target)):
+            plot_reliability(reliability(after[mask], lifted[mask]), scratch / f"episode_reliability_{kind}.png",
+                             f"{int(mask.sum())} executed {kind} grasps, recalibrated: ECE "
+                             f"{fit_figures[kind]['ece_after']:.3f} (before {fit_figures[kind]['ece_before']:.3f})")
+    for kind, figures in fit_figures.items():
+        typer.echo(f"{kind:>6}: {figures['grasps']} executed, {100 * figures['lift_rate']:.0f}% lifted; ECE on them "
+                   f"{figures['ece_before']:.3f} -> {figures['ece_after']:.3f}")
+    typer.echo(f"wrote the recalibrated model to {out} (target map {config.episode_target[0]:.3f}, "
+               f"{config.episode_target[1]:.3f}; other {config.episode_other[0]:.3f}, {config.episode_other[1]:.3f})")
