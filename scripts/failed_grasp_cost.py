@@ -3,7 +3,7 @@
 Usage: python scripts/failed_grasp_cost.py [--objects 5,10,15,20] [--scenes 20] [--suite-seed 3]
            [--image-size 640x480] [--out runs/grasp-cost/forks.jsonl] [--up-to-motion 10]
 
-`fixed-threshold` (learned scorer, its tuned 0.3 / 0.3) plays scenes 0..N-1 of the suite at each object
+`fixed-threshold` (learned scorer, its tuned defaults) plays scenes 0..N-1 of the suite at each object
 count. Every decision whose target has a grasp candidate (Q_target > 0) is forked: branch A executes
 the best target grasp there, branch B moves the camera to the next-best view (Algorithm 1's branch
 when nothing clears a threshold); both then play `fixed-threshold` to the end of the episode, within

@@ -8,6 +8,7 @@ import imageio.v3 as iio
 import pytest
 
 from agents.runners.demo import explain
+from agents.thresholds.references import TUNED_THRESHOLDS
 from perception.grasps import DEFAULT_SCORER
 from xpgrl_cli.app import main
 
@@ -28,7 +29,8 @@ def test_demo_writes_gif_pictures_and_trace(tmp_path, capsys):
     episode, steps = record["episode"], record["steps"]
     assert len(steps) == episode["motions"] >= 1 and episode["options"] == "tau2=0.4"
     for k, step in enumerate(steps, start=1):
-        assert step["step"] == k and step["tau1"] == pytest.approx(0.3) and step["tau2"] == pytest.approx(0.4)
+        assert step["step"] == k and step["tau2"] == pytest.approx(0.4)
+        assert step["tau1"] == pytest.approx(TUNED_THRESHOLDS[DEFAULT_SCORER][0])
         assert isinstance(step["q_target"], float)
         assert step["branch"] in ("grasp_target", "remove_occluder", "next_best_view")
         assert step["explanation"][0].startswith(f"step {k}/10: {step['branch']}")
@@ -44,10 +46,12 @@ def test_demo_writes_gif_pictures_and_trace(tmp_path, capsys):
     assert [c["step"] for c in context] == [s["step"] for s in steps] and (out / "context.png").is_file()
     assert [c["failed_grasps"] for c in context] == [s["failed_grasps"] for s in steps]
     assert [c["target_visible_px"] for c in context] == [s["target_visible_px"] for s in steps]
-    # tau1 is the tuned constant 0.3, tau2 0.4 is not: only an occluder scored between the two changes the branch.
-    assert {c["scorer"] for c in context} == {DEFAULT_SCORER} and all(c["fixed_tau1"] == 0.3 for c in context)
+    # tau1 is the tuned constant, tau2 0.4 is not: only an occluder scored between 0.4 and the tuned tau2 changes
+    # the branch.
+    tau1 = TUNED_THRESHOLDS[DEFAULT_SCORER][0]
+    assert {c["scorer"] for c in context} == {DEFAULT_SCORER} and all(c["fixed_tau1"] == tau1 for c in context)
     assert [c["changed"] for c in context] == [
-        c["q_target"] < 0.3 and min(0.4, c["fixed_tau2"]) <= c["q_occlude"] < max(0.4, c["fixed_tau2"]) for c in context]
+        c["q_target"] < tau1 and min(0.4, c["fixed_tau2"]) <= c["q_occlude"] < max(0.4, c["fixed_tau2"]) for c in context]
     assert all(f"target {s['target_visible_px']} px in view" in s["explanation"][0] for s in steps)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".xpgrl-")]
 

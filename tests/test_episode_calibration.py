@@ -57,6 +57,7 @@ def test_the_maps_apply_by_kind_and_survive_save_and_reload(tmp_path):
     from tests.test_grasp_model import _box_view
 
     scorer = load_scorer()
+    scorer.config = dataclasses.replace(scorer.config, episode_target=(1.0, 0.0), episode_other=(1.0, 0.0))
     view, grasp = _box_view()
     as_target, as_other = dataclasses.replace(grasp, object_id=view.target_id), \
         dataclasses.replace(grasp, object_id=view.target_id + 1)

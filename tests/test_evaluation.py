@@ -17,6 +17,7 @@ import pytest
 
 from agents.registry import make_agent
 from agents.runners.evaluation import EvaluationError, evaluate, options_id, run_episode
+from agents.thresholds.references import TUNED_THRESHOLDS
 from reports.records import (
     EPISODE_COLUMNS,
     KEY_COLUMNS,
@@ -80,7 +81,8 @@ def test_run_episode_rows_follow_the_schema(tmp_path):
     episodes, steps = load_episodes(tmp_path / "episodes.csv"), load_steps(tmp_path / "steps.csv")
     check_consistent(episodes, steps)
     fixed = steps[steps.agent == "fixed-threshold"]
-    assert (fixed.tau1 - 0.3).abs().max() < 1e-6 and fixed.branch.isin(["grasp_target", "remove_occluder", "next_best_view"]).all()
+    assert (fixed.tau1 - TUNED_THRESHOLDS["learned"][0]).abs().max() < 1e-6
+    assert fixed.branch.isin(["grasp_target", "remove_occluder", "next_best_view"]).all()
     assert steps[steps.agent == "random"].tau1.isna().all()  # no thresholds: empty cells
     assert recorded_keys(tmp_path / "episodes.csv") == {("fixed-threshold", 4, 0, 0), ("random", 4, 1, 0)}
 
@@ -278,9 +280,9 @@ def test_resuming_with_other_weights_is_refused(tmp_path):
 
 def test_resuming_with_other_options_is_refused(tmp_path, capsys):
     out = tmp_path / "eval"
-    evaluate("fixed-threshold", {"tau1": 0.3}, objects=(3,), scenes=1, workers=1, out=out, progress=False,
-             image_size=SMALL)
-    assert list(load_episodes(out / "episodes.csv").options) == [""]  # 0.3 is the default
+    evaluate("fixed-threshold", {"tau1": TUNED_THRESHOLDS["learned"][0]}, objects=(3,), scenes=1, workers=1, out=out,
+             progress=False, image_size=SMALL)
+    assert list(load_episodes(out / "episodes.csv").options) == [""]  # the tuned default
     before = (out / "episodes.csv").read_text()
     code, _, err = run_cli(["eval", "--agent", "fixed-threshold", "--tau1", "0.5", "--objects", "3", "--scenes", "2",
                             "--workers", "1", "--image-size", "160x120", "--no-progress", "--out", str(out)], capsys)
@@ -293,7 +295,8 @@ def test_resuming_with_other_options_is_refused(tmp_path, capsys):
 
 
 def test_options_id_names_what_differs_from_the_defaults():
-    assert options_id("fixed-threshold", {}) == options_id("fixed-threshold", {"tau1": 0.3, "tau2": 0.3}) == ""
+    tau1, tau2 = TUNED_THRESHOLDS["learned"]
+    assert options_id("fixed-threshold", {}) == options_id("fixed-threshold", {"tau1": tau1, "tau2": tau2}) == ""
     assert options_id("fixed-threshold", {"scorer": "analytic", "tau2": 0.5}) == "scorer=analytic"  # its tuned tau2
     assert options_id("fixed-threshold", {"tau2": 0.5}) == "tau2=0.5"
     assert options_id("fixed-threshold", {"tau2": 1, "tau1": 0.4, "checkpoint": "x"}) == "tau1=0.4 tau2=1.0"
@@ -403,7 +406,8 @@ def test_eval_cli_prints_the_summary(tmp_path, capsys):
     assert code == 0, err
     assert "success %" in stdout and "efficiency" in stdout
     steps = load_steps(out / "steps.csv")
-    assert steps.tau1.to_numpy() == pytest.approx(0.4) and steps.tau2.to_numpy() == pytest.approx(0.3)  # tuned, learned
+    assert steps.tau1.to_numpy() == pytest.approx(0.4)
+    assert steps.tau2.to_numpy() == pytest.approx(TUNED_THRESHOLDS["learned"][1])  # tuned
 
 
 @pytest.mark.parametrize("argv, message", [

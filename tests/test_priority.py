@@ -7,7 +7,7 @@ import pytest
 
 from agents.registry import AGENTS, UnknownAgentError, check_name, make_agent
 from agents.thresholds.priority import Branch, Decision, PriorityPerception, choose_branch, plan
-from agents.thresholds.references import FixedThresholdAgent
+from agents.thresholds.references import TUNED_THRESHOLDS, FixedThresholdAgent
 from envs.primitives import GraspCommand, InfeasibleCommand, RemoveCommand
 from perception.grasp_types import Grasp
 from perception.occlusion import GraspSummary
@@ -154,4 +154,5 @@ def test_tau2_unseen_replaces_tau2_only_while_the_target_is_out_of_sight():
     thresholds = {name: (agent.predict(obs)[0] + 1) / 2 for name, obs in (("seen", seen), ("unseen", unseen))}
     np.testing.assert_allclose(thresholds["seen"], [0.4, 0.5], atol=1e-6)
     np.testing.assert_allclose(thresholds["unseen"], [0.4, 0.9], atol=1e-6)
-    np.testing.assert_allclose(FixedThresholdAgent(tau2=0.3).predict(unseen)[0], [-0.4, -0.4], atol=1e-6)  # tau1 0.3 by default
+    tau1 = TUNED_THRESHOLDS["learned"][0]  # the default scorer's tuned tau1
+    np.testing.assert_allclose(FixedThresholdAgent(tau2=0.3).predict(unseen)[0], [2 * tau1 - 1, -0.4], atol=1e-6)

@@ -96,9 +96,9 @@ AgentOption = Annotated[str, typer.Option("--agent", help="Registered agent name
 CheckpointOption = Annotated[Path | None, typer.Option(help="Checkpoint folder of a learned agent.")]
 SuiteSeedOption = Annotated[int, typer.Option(help="Seed of the scene suite.", min=0)]
 Tau1Option = Annotated[float | None, typer.Option(
-    help="Target-grasp threshold (fixed-threshold; default: tuned for the scorer, 0.3).", min=0.0, max=1.0)]
+    help="Target-grasp threshold (fixed-threshold; default: tuned, 0.15 learned / 0.3 analytic).", min=0.0, max=1.0)]
 Tau2Option = Annotated[float | None, typer.Option(
-    help="Occluder-removal threshold (fixed-threshold; default: tuned, 0.3 learned / 0.5 analytic).", min=0.0, max=1.0)]
+    help="Occluder-removal threshold (fixed-threshold; default: tuned, 0.05 learned / 0.5 analytic).", min=0.0, max=1.0)]
 Tau2UnseenOption = Annotated[float | None, typer.Option(
     help="Occluder-removal threshold while the target is out of sight (fixed-threshold; default: --tau2).",
     min=0.0, max=1.0)]

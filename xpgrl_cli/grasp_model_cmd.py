@@ -178,7 +178,7 @@ def recalibrate(
         scorer = load_scorer(folder)
     except GraspModelError as error:
         raise typer.BadParameter(str(error)) from None
-    frames = []
+    frames, sources = [], []
     for records_folder in records:
         path = records_folder / "steps.csv"
         if not path.is_file():
@@ -197,6 +197,9 @@ def recalibrate(
             raise typer.BadParameter(f"{path} plays suite seeds {sorted(seeds)}; recalibrate on the training suite "
                                      f"({TRAIN_SUITE_SEED}) only")
         frames.append(executed_grasps(steps))
+        sources.append({"folder": str(records_folder), "agents": sorted({str(a) for a in steps.agent.unique()}),
+                        "episodes": int(steps[["agent", "objects", "scene"]].drop_duplicates().shape[0]),
+                        "objects": sorted({int(n) for n in steps.objects.unique()})})
     grasps = pd.concat(frames, ignore_index=True)
     scores, lifted = grasps.score.to_numpy(float), grasps.lifted_it.to_numpy(bool)
     is_target = (grasps.kind == "target grasp").to_numpy()
@@ -214,7 +217,7 @@ def recalibrate(
     provenance = {**old_provenance, "episode_calibration": {
         "command": shlex.join(["xpgrl", "grasp-model", "recalibrate", *[a for r in records for a in ("--records", str(r))],
                                "--model", model, "--out", str(out)]),
-        "recalibrated_from": str(model), "episode_target": list(config.episode_target),
+        "recalibrated_from": str(model), "records": sources, "episode_target": list(config.episode_target),
         "episode_other": list(config.episode_other), "fit_on": fit_figures, "commit": git_commit(),
         "versions": library_versions(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}}
     scorer.config = config

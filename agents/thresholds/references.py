@@ -10,7 +10,7 @@ import numpy as np
 from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
 from perception.grasps import DEFAULT_SCORER
 
-TUNED_THRESHOLDS = {"learned": (0.3, 0.3), "analytic": (0.3, 0.5)}
+TUNED_THRESHOLDS = {"learned": (0.15, 0.05), "analytic": (0.3, 0.5)}
 """Per grasp scorer, the (tau1, tau2) that won the grid search on validation suite 1 (15 scenes per count)."""
 
 
