@@ -10,22 +10,11 @@ from agents.pixelwise.actions import PUSH_LENGTH, PixelAction, decode
 from agents.pixelwise.observation import GRID, RESOLUTION, cell_position, observe
 from agents.pixelwise.rotation import ROTATIONS, angle, rotate, unrotate
 from envs.primitives import GraspCommand, InfeasibleCommand, PushCommand, RemoveCommand, execute
-from perception.frame import look_at
-
-VIEW = look_at(np.array([0.0, -0.45, 0.45]), np.array([0.0, 0.0, 0.0]))
+from tests.sim_worlds import place
 
 
 def _cell(x: float, y: float) -> tuple[int, int]:
     return int((y + 0.25) / RESOLUTION), int((x + 0.25) / RESOLUTION)
-
-
-def _place(world, catalogue, name: str, position=(0.0, 0.0, 0.05), target: bool = True) -> int:
-    object_id = world.add(catalogue[name], position)
-    world.sim.settle(world.bodies())
-    if target:
-        world.target_id = object_id
-    world.look_from(VIEW)
-    return object_id
 
 
 def _short_side_rotation(world, object_id: int) -> int:
@@ -83,7 +72,7 @@ def test_removing_a_cell_without_an_object_is_infeasible():
 
 
 def test_heightmap_sees_a_box_where_it_is(world, catalogue):
-    box = _place(world, catalogue, "pudding_box", position=(0.1, -0.05, 0.05))
+    box = place(world, catalogue, "pudding_box", position=(0.1, -0.05, 0.05))
     observation = observe(world.observe())
     rows, cols = np.nonzero(observation.instance == box)
     x, y = cell_position(int(rows.mean()), int(cols.mean()))
@@ -94,7 +83,7 @@ def test_heightmap_sees_a_box_where_it_is(world, catalogue):
 
 
 def test_grasp_at_a_box_cell_lands_on_the_box(world, catalogue):
-    box = _place(world, catalogue, "gelatin_box", position=(-0.05, 0.08, 0.05))
+    box = place(world, catalogue, "gelatin_box", position=(-0.05, 0.08, 0.05))
     observation = observe(world.observe())
     row, col = _cell(*world.object_pose(box)[:2, 3])
     assert observation.instance[row, col] == box
@@ -106,8 +95,8 @@ def test_grasp_at_a_box_cell_lands_on_the_box(world, catalogue):
 
 
 def test_remove_at_a_box_cell_takes_that_box(world, catalogue):
-    target = _place(world, catalogue, "apple", position=(0.15, 0.12, 0.05))
-    box = _place(world, catalogue, "pudding_box", position=(-0.08, -0.04, 0.05), target=False)
+    target = place(world, catalogue, "apple", position=(0.15, 0.12, 0.05))
+    box = place(world, catalogue, "pudding_box", position=(-0.08, -0.04, 0.05), target=False)
     world.target_id = target
     observation = observe(world.observe())
     row, col = _cell(*world.object_pose(box)[:2, 3])
@@ -119,8 +108,8 @@ def test_remove_at_a_box_cell_takes_that_box(world, catalogue):
 
 @pytest.mark.parametrize("rotation, sign", [(0, 1.0), (ROTATIONS // 2, -1.0)])
 def test_push_moves_the_box_it_starts_beside_along_its_angle(world, catalogue, rotation, sign):
-    box = _place(world, catalogue, "sugar_box")
-    other = _place(world, catalogue, "tomato_soup_can", position=(0.0, 0.18, 0.05), target=False)
+    box = place(world, catalogue, "sugar_box")
+    other = place(world, catalogue, "tomato_soup_can", position=(0.0, 0.18, 0.05), target=False)
     before = {i: world.object_pose(i)[:3, 3].copy() for i in (box, other)}
     lo, hi = world.sim.client.getAABB(world.objects[box].body)
     start_x = (lo[0] - 0.03) if sign > 0 else (hi[0] + 0.03)  # 3 cm outside the box, on the side it is pushed from

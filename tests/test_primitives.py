@@ -6,8 +6,7 @@ import numpy as np
 
 from envs.primitives import LIFT_HEIGHT, GraspCommand, InfeasibleCommand, MoveCameraCommand, PushCommand, RemoveCommand, execute
 from perception.frame import look_at
-
-VIEW = look_at(np.array([0.0, -0.45, 0.45]), np.array([0.0, 0.0, 0.0]))
+from tests.sim_worlds import place
 
 
 def top_grasp(x: float, y: float, z: float, closing_axis=(1.0, 0.0, 0.0)) -> np.ndarray:
@@ -21,22 +20,13 @@ def top_grasp(x: float, y: float, z: float, closing_axis=(1.0, 0.0, 0.0)) -> np.
     return pose
 
 
-def _setup(world, catalogue, name: str, position=(0.0, 0.0, 0.05), target: bool = True) -> int:
-    object_id = world.add(catalogue[name], position)
-    world.sim.settle(world.bodies())
-    if target:
-        world.target_id = object_id
-    world.look_from(VIEW)
-    return object_id
-
-
 def _half_height(world, object_id: int) -> float:
     lo, hi = world.sim.client.getAABB(world.objects[object_id].body)
     return (hi[2] - lo[2]) / 2
 
 
 def test_grasp_lifts_an_isolated_box(world, catalogue):
-    box = _setup(world, catalogue, "gelatin_box")
+    box = place(world, catalogue, "gelatin_box")
     pos = world.object_pose(box)[:3, 3]
     # Close across the box's shorter horizontal side.
     lo, hi = world.sim.client.getAABB(world.objects[box].body)
@@ -47,13 +37,13 @@ def test_grasp_lifts_an_isolated_box(world, catalogue):
 
 
 def test_grasp_at_empty_space_lifts_nothing(world, catalogue):
-    _setup(world, catalogue, "tomato_soup_can")
+    place(world, catalogue, "tomato_soup_can")
     result = execute(world, GraspCommand(top_grasp(0.2, 0.2, 0.02), width=0.08))
     assert result.feasible and not result.succeeded and result.reason == "nothing_lifted"
 
 
 def test_push_moves_an_object(world, catalogue):
-    box = _setup(world, catalogue, "sugar_box")
+    box = place(world, catalogue, "sugar_box")
     before = world.object_pose(box)[:3, 3].copy()
     start = before + np.array([-0.15, 0.0, 0.0])
     start[2] = 0.015
@@ -64,8 +54,8 @@ def test_push_moves_an_object(world, catalogue):
 
 
 def test_remove_takes_the_object_out(world, catalogue):
-    target = _setup(world, catalogue, "apple", position=(0.15, 0.1, 0.05))
-    box = _setup(world, catalogue, "pudding_box", target=False)
+    target = place(world, catalogue, "apple", position=(0.15, 0.1, 0.05))
+    box = place(world, catalogue, "pudding_box", target=False)
     world.target_id = target
     pos = world.object_pose(box)[:3, 3]
     lo, hi = world.sim.client.getAABB(world.objects[box].body)
@@ -77,7 +67,7 @@ def test_remove_takes_the_object_out(world, catalogue):
 
 
 def test_move_camera_changes_the_view(world, catalogue):
-    _setup(world, catalogue, "mustard_bottle")
+    place(world, catalogue, "mustard_bottle")
     before = world.observe()
     new_view = look_at(np.array([0.4, 0.2, 0.5]), np.array([0.0, 0.0, 0.0]))
     result = execute(world, MoveCameraCommand(new_view))
@@ -91,7 +81,7 @@ def test_move_camera_changes_the_view(world, catalogue):
 
 
 def test_object_pushed_off_the_table_is_reported_lost(world, catalogue):
-    can = _setup(world, catalogue, "tomato_soup_can", position=(0.55, 0.0, 0.05))
+    can = place(world, catalogue, "tomato_soup_can", position=(0.55, 0.0, 0.05))
     start = world.object_pose(can)[:3, 3] + np.array([-0.1, 0.0, 0.0])
     start[2] = 0.03
     result = execute(world, PushCommand(start, np.array([1.0, 0.0, 0.0]), 0.3))
@@ -99,6 +89,6 @@ def test_object_pushed_off_the_table_is_reported_lost(world, catalogue):
 
 
 def test_infeasible_runs_nothing(world, catalogue):
-    _setup(world, catalogue, "apple")
+    place(world, catalogue, "apple")
     result = execute(world, InfeasibleCommand("remove", "no_occluder_candidate"))
     assert not result.feasible and result.reason == "no_occluder_candidate"

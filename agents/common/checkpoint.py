@@ -335,18 +335,23 @@ def load_checkpoint(directory: Path, agent_name: str | None = None, env: VecEnv 
     return Checkpoint(directory, config, model, normalization, _read_json(directory / PROVENANCE))
 
 
-def _load_weights(policy: torch.nn.Module, path: Path) -> None:
-    tensors, _ = _read_safetensors(path, "pt")
-    expected, aliases = _aliases(policy)
-    missing = sorted(set(expected) - set(tensors))
-    unexpected = sorted(set(tensors) - set(expected))
+def _check_tensors(path: Path, tensors: Mapping[str, torch.Tensor], expected: Mapping[str, torch.Tensor],
+                   network: str = "network", prefix: str = "") -> None:
+    """Refuse weights whose names, shapes or dtypes differ from the network config.json builds."""
+    missing, unexpected = sorted(set(expected) - set(tensors)), sorted(set(tensors) - set(expected))
     if missing or unexpected:
-        raise CheckpointError(f"{path}: tensors do not match config.json's network "
+        raise CheckpointError(f"{path}: tensors do not match config.json's {network} "
                               f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
     for name, tensor in tensors.items():
         if tensor.shape != expected[name].shape or tensor.dtype != expected[name].dtype:
-            raise CheckpointError(f"{path}: {name} is {tuple(tensor.shape)} {tensor.dtype}, config.json's network "
-                                  f"needs {tuple(expected[name].shape)} {expected[name].dtype}")
+            raise CheckpointError(f"{path}: {prefix}{name} is {tuple(tensor.shape)} {tensor.dtype}, config.json's "
+                                  f"network needs {tuple(expected[name].shape)} {expected[name].dtype}")
+
+
+def _load_weights(policy: torch.nn.Module, path: Path) -> None:
+    tensors, _ = _read_safetensors(path, "pt")
+    expected, aliases = _aliases(policy)
+    _check_tensors(path, tensors, expected)
     policy.load_state_dict({**tensors, **{alias: tensors[name] for alias, name in aliases.items()}}, strict=True)
 
 

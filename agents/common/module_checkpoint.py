@@ -31,6 +31,7 @@ from agents.common.checkpoint import (
     PROVENANCE,
     WEIGHTS,
     CheckpointError,
+    _check_tensors,
     _load_optimizer,
     _one_line,
     _read_json,
@@ -115,16 +116,8 @@ def load_modules(directory: Path, agent_name: str | None,
     path = directory / WEIGHTS
     tensors, _ = _read_safetensors(path, "pt")
     for name, net in networks.items():
-        expected = net.state_dict()
         mine = {key.removeprefix(f"{name}."): value for key, value in tensors.items() if key.startswith(f"{name}.")}
-        missing, unexpected = sorted(set(expected) - set(mine)), sorted(set(mine) - set(expected))
-        if missing or unexpected:
-            raise CheckpointError(f"{path}: tensors do not match config.json's {name} network "
-                                  f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
-        for key, value in mine.items():
-            if value.shape != expected[key].shape or value.dtype != expected[key].dtype:
-                raise CheckpointError(f"{path}: {name}.{key} is {tuple(value.shape)} {value.dtype}, config.json's "
-                                      f"network needs {tuple(expected[key].shape)} {expected[key].dtype}")
+        _check_tensors(path, mine, net.state_dict(), f"{name} network", f"{name}.")
         net.load_state_dict(mine, strict=True)
     return ModuleCheckpoint(directory, config, networks, _read_json(directory / PROVENANCE))
 
