@@ -294,14 +294,15 @@ def test_a_checkpoint_keeps_the_grasp_scorer_it_was_trained_with(tmp_path):
     from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS, XPGRLAgent
     from envs.mechanical_search_env import MechanicalSearchEnv
 
-    shipped = XPGRLAgent()
-    assert "perception" not in shipped.checkpoint.config and shipped.scorer == "analytic"  # trained before the record
-    copy = tmp_path / "xpgrl"
-    shutil.copytree(SHIPPED_CHECKPOINTS / "xpgrl", copy)
-    config = json.loads((copy / "config.json").read_text())
-    (copy / "config.json").write_text(json.dumps(config | {"perception": {"scorer": "learned"}}))
-    env = XPGRLAgent(checkpoint=copy).wrap(MechanicalSearchEnv(num_objects=3, image_size=(160, 120)))
-    try:
-        assert env.perception.detector.scorer == "learned"
-    finally:
-        env.close()
+    config = json.loads((SHIPPED_CHECKPOINTS / "xpgrl" / "config.json").read_text())
+    assert XPGRLAgent().scorer == config.get("perception", {}).get("scorer", "analytic")
+    for recorded, expected in ((None, "analytic"), ("learned", "learned"), ("analytic", "analytic")):
+        copy = tmp_path / f"xpgrl-{recorded}"
+        shutil.copytree(SHIPPED_CHECKPOINTS / "xpgrl", copy)
+        edited = {k: v for k, v in config.items() if k != "perception"}  # no record: trained before it, analytic
+        (copy / "config.json").write_text(json.dumps(edited | ({"perception": {"scorer": recorded}} if recorded else {})))
+        env = XPGRLAgent(checkpoint=copy).wrap(MechanicalSearchEnv(num_objects=3, image_size=(160, 120)))
+        try:
+            assert env.perception.detector.scorer == expected
+        finally:
+            env.close()
