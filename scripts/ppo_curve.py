@@ -6,7 +6,8 @@ RUN is an `xpgrl train` folder of a PPO agent (`xpgrl`, `xpgrl-no-pg`, `xpgrl-no
 `checkpoints/step_XXXXXX/` (and `final/`) plays scenes 0..N-1 of the suite at every object count
 into DIR/step_XXXXXX/ (default DIR: RUN/validation), resumably: a rerun evaluates only what is new.
 Writes DIR/curve.csv (per checkpoint: episodes, success %, mean motions, efficiency at the limit and
-the share of motions that were infeasible, the No-PG ablation's failure) and DIR/learning_curve.png.
+the share of motions that were infeasible, the No-PG ablation's failure, and the median
+thresholds of the threshold agents) and DIR/learning_curve.png.
 The off-policy baselines validate while they train; PPO's curve is made afterwards, so the budget
 question ("has the curve flattened?") is answered on scenes training never saw. Refuses the test suite.
 """
@@ -43,12 +44,16 @@ def checkpoints(run: Path) -> list[tuple[int, Path]]:
     return sorted({steps: folder for steps, folder in sorted(found)}.items())  # final/ replaces its step's twin
 
 
-def curve_row(steps: int, episodes: pd.DataFrame) -> dict[str, float]:
-    """One point of the curve from one checkpoint's episodes."""
+def curve_row(steps: int, episodes: pd.DataFrame, decisions: pd.DataFrame | None = None) -> dict[str, float]:
+    """One point of the curve from one checkpoint's episodes (and decisions: the thresholds' medians, if it has them)."""
     cells = metrics(episodes.assign(all="all"), by=("all",)).iloc[0]
-    return {"steps": steps, "episodes": int(cells.episodes), "success_rate": float(cells.success_rate),
-            "mean_motions": float(cells.mean_motions), "efficiency_at_limit": float(cells.efficiency_at_limit),
-            "infeasible_share": float(episodes.infeasible.sum() / episodes.motions.sum())}
+    row = {"steps": steps, "episodes": int(cells.episodes), "success_rate": float(cells.success_rate),
+           "mean_motions": float(cells.mean_motions), "efficiency_at_limit": float(cells.efficiency_at_limit),
+           "infeasible_share": float(episodes.infeasible.sum() / episodes.motions.sum())}
+    for tau in ("tau1", "tau2"):  # where PPO moved the thresholds from their start (0.5, the middle of the box)
+        values = pd.to_numeric(decisions[tau], errors="coerce").dropna() if decisions is not None and tau in decisions else ()
+        row[f"{tau}_median"] = float(pd.Series(values).median()) if len(values) else float("nan")
+    return row
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit(f"error: {args.run} has no checkpoint yet")
     from agents.runners.evaluation import EvaluationError, evaluate
     from agents.runners.offpolicy import plot_learning_curve
-    from reports.records import load_episodes
+    from reports.records import load_episodes, load_steps
 
     agent = json.loads((args.run / "config.json").read_text())["agent"]
     out = args.out or args.run / "validation"
@@ -83,9 +88,10 @@ def main(argv: list[str] | None = None) -> int:
                      workers=args.workers, out=target, progress=False)
         except EvaluationError as error:
             sys.exit(f"error: {error}")
-        rows.append(curve_row(steps, load_episodes(target / "episodes.csv")))
+        rows.append(curve_row(steps, load_episodes(target / "episodes.csv"), load_steps(target / "steps.csv")))
         print(f"step {steps}: {rows[-1]['success_rate']:.1f} % solved, {rows[-1]['mean_motions']:.2f} motions, "
-              f"{100 * rows[-1]['infeasible_share']:.1f} % of motions infeasible", flush=True)
+              f"{100 * rows[-1]['infeasible_share']:.1f} % of motions infeasible, median tau1 "
+              f"{rows[-1]['tau1_median']:.2f} tau2 {rows[-1]['tau2_median']:.2f}", flush=True)
     curve = pd.DataFrame(rows).set_index("steps")
     curve.to_csv(out / "curve.csv")
     plot_learning_curve(curve, out / "learning_curve.png", f"{agent}: validation suite {args.suite_seed}")

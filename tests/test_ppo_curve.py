@@ -44,6 +44,10 @@ def test_a_curve_point_counts_successes_motions_and_infeasible_motions(script):
     row = script.curve_row(4096, episodes)
     assert row["steps"] == 4096 and row["episodes"] == 2 and row["success_rate"] == 50.0
     assert row["mean_motions"] == 6.0 and row["efficiency_at_limit"] == 50.0 / 6.0 and row["infeasible_share"] == 0.5
+    assert pd.isna(row["tau1_median"]) and pd.isna(row["tau2_median"])  # No-PG: no thresholds
+    decisions = pd.DataFrame({"tau1": [0.2, 0.4, 0.9, None], "tau2": [0.5, 0.5, 0.6, 0.1]})
+    row = script.curve_row(4096, episodes, decisions)
+    assert row["tau1_median"] == pytest.approx(0.4) and row["tau2_median"] == pytest.approx(0.5)
 
 
 def test_the_test_suite_and_an_empty_run_are_refused(script, tmp_path):
