@@ -51,8 +51,9 @@ def curve_row(steps: int, episodes: pd.DataFrame, decisions: pd.DataFrame | None
            "mean_motions": float(cells.mean_motions), "efficiency_at_limit": float(cells.efficiency_at_limit),
            "infeasible_share": float(episodes.infeasible.sum() / episodes.motions.sum())}
     for tau in ("tau1", "tau2"):  # where PPO moved the thresholds from their start (0.5, the middle of the box)
-        values = pd.to_numeric(decisions[tau], errors="coerce").dropna() if decisions is not None and tau in decisions else ()
-        row[f"{tau}_median"] = float(pd.Series(values).median()) if len(values) else float("nan")
+        has = decisions is not None and tau in decisions
+        values = pd.to_numeric(decisions[tau], errors="coerce") if has else pd.Series(dtype=float)
+        row[f"{tau}_median"] = float(values.median())  # NaN without thresholds (No-PG)
     return row
 
 
