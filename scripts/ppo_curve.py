@@ -6,8 +6,9 @@ RUN is an `xpgrl train` folder of a PPO agent (`xpgrl`, `xpgrl-no-pg`, `xpgrl-no
 `checkpoints/step_XXXXXX/` (and `final/`) plays scenes 0..N-1 of the suite at every object count
 into DIR/step_XXXXXX/ (default DIR: RUN/validation), resumably: a rerun evaluates only what is new.
 Writes DIR/curve.csv (per checkpoint: episodes, success %, mean motions, efficiency at the limit and
-the share of motions that were infeasible, the No-PG ablation's failure, and the median
-thresholds of the threshold agents) and DIR/learning_curve.png.
+the share of motions that were infeasible, the No-PG ablation's failure, the share that were camera
+moves, the median thresholds of the threshold agents, and No-PG's median margin between its two most
+probable skills, how close its greedy choice is to flipping) and DIR/learning_curve.png.
 The off-policy baselines validate while they train; PPO's curve is made afterwards, so the budget
 question ("has the curve flattened?") is answered on scenes training never saw. Refuses the test suite.
 """
@@ -20,8 +21,10 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
+from agents.thresholds.ablations import skill_probabilities
 from reports.metrics import metrics
 from reports.suites import refusal
 
@@ -50,10 +53,14 @@ def curve_row(steps: int, episodes: pd.DataFrame, decisions: pd.DataFrame | None
     row = {"steps": steps, "episodes": int(cells.episodes), "success_rate": float(cells.success_rate),
            "mean_motions": float(cells.mean_motions), "efficiency_at_limit": float(cells.efficiency_at_limit),
            "infeasible_share": float(episodes.infeasible.sum() / episodes.motions.sum())}
+    decisions = decisions if decisions is not None else pd.DataFrame()
     for tau in ("tau1", "tau2"):  # where PPO moved the thresholds from their start (0.5, the middle of the box)
-        has = decisions is not None and tau in decisions
-        values = pd.to_numeric(decisions[tau], errors="coerce") if has else pd.Series(dtype=float)
+        values = pd.to_numeric(decisions[tau], errors="coerce") if tau in decisions else pd.Series(dtype=float)
         row[f"{tau}_median"] = float(values.median())  # NaN without thresholds (No-PG)
+    actions = decisions["action"] if "action" in decisions else pd.Series(dtype=str)
+    row["view_share"] = float((actions == "move_camera").mean()) if len(actions) else float("nan")
+    margins = [p[-1] - p[-2] for why in decisions.get("why", []) if len(p := sorted(skill_probabilities(str(why)).values())) > 1]
+    row["margin_median"] = float(np.median(margins)) if margins else float("nan")  # NaN for the threshold agents
     return row
 
 
@@ -92,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(curve_row(steps, load_episodes(target / "episodes.csv"), load_steps(target / "steps.csv")))
         print(f"step {steps}: {rows[-1]['success_rate']:.1f} % solved, {rows[-1]['mean_motions']:.2f} motions, "
               f"{100 * rows[-1]['infeasible_share']:.1f} % of motions infeasible, median tau1 "
-              f"{rows[-1]['tau1_median']:.2f} tau2 {rows[-1]['tau2_median']:.2f}", flush=True)
+              f"{rows[-1]['tau1_median']:.2f} tau2 {rows[-1]['tau2_median']:.2f}, "
+              f"{100 * rows[-1]['view_share']:.0f} % camera moves, median skill margin {rows[-1]['margin_median']:.2f}",
+              flush=True)
     curve = pd.DataFrame(rows).set_index("steps")
     curve.to_csv(out / "curve.csv")
     plot_learning_curve(curve, out / "learning_curve.png", f"{agent}: validation suite {args.suite_seed}")

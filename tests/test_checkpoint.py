@@ -142,6 +142,20 @@ def test_agent_applies_the_saved_normalisation(saved):
     assert int(skills.predict(obs)[0]) in (0, 1, 2)
 
 
+def test_no_pg_explains_its_choice_with_the_skill_probabilities(saved):
+    from agents.thresholds.ablations import skill_probabilities
+
+    skills = NoPriorityGuidanceAgent(checkpoint=saved["xpgrl-no-pg"][0])
+    assert skills.explain() == {}
+    for obs in _observations(3):
+        action, _ = skills.predict(obs)
+        probabilities = skill_probabilities(skills.explain()["why"])
+        assert list(probabilities) == ["grasp_target", "remove_occluder", "next_best_view"]
+        assert abs(sum(probabilities.values()) - 1) < 0.01
+        assert int(action) == int(np.argmax(list(probabilities.values())))  # the greedy choice is the most probable
+    assert skill_probabilities("max Q push 0.312 >= grasp 0.120") == {}
+
+
 def test_ablations_swap_only_their_wrapper(saved, checkpoint):
     from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
     from envs.mechanical_search_env import MechanicalSearchEnv

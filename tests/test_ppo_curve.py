@@ -48,6 +48,13 @@ def test_a_curve_point_counts_successes_motions_and_infeasible_motions(script):
     decisions = pd.DataFrame({"tau1": [0.2, 0.4, 0.9, None], "tau2": [0.5, 0.5, 0.6, 0.1]})
     row = script.curve_row(4096, episodes, decisions)
     assert row["tau1_median"] == pytest.approx(0.4) and row["tau2_median"] == pytest.approx(0.5)
+    assert pd.isna(row["margin_median"]) and pd.isna(row["view_share"])
+    skills = pd.DataFrame({"action": ["move_camera", "grasp", "move_camera", "move_camera"],
+                           "why": ["p(grasp_target)=0.400 p(remove_occluder)=0.100 p(next_best_view)=0.500",
+                                   "p(grasp_target)=0.700 p(remove_occluder)=0.100 p(next_best_view)=0.200",
+                                   "p(grasp_target)=0.300 p(remove_occluder)=0.300 p(next_best_view)=0.400", ""]})
+    row = script.curve_row(4096, episodes, skills)
+    assert row["view_share"] == 0.75 and row["margin_median"] == pytest.approx(0.1)  # margins 0.1, 0.5, 0.1
 
 
 def test_the_test_suite_and_an_empty_run_are_refused(script, tmp_path):

@@ -2,18 +2,59 @@
 
 from __future__ import annotations
 
+import re
 from functools import partial
+from pathlib import Path
+from typing import Any
 
+import numpy as np
+import torch
+
+from agents.thresholds.priority import SKILLS
 from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
 from agents.thresholds.xpgrl import XPGRLAgent
 
+SKILL_PROBABILITY = re.compile(r"p\((\w+)\)=([0-9.]+)")
+"""One skill's probability in No-PG's `why` ("p(grasp_target)=0.480 p(remove_occluder)=0.130 ...")."""
+
 
 class NoPriorityGuidanceAgent(XPGRLAgent):
-    """No-PG: the same network picks the primitive itself (Discrete(3)) instead of Algorithm 1's thresholds."""
+    """No-PG: the same network picks the primitive itself (Discrete(3)) instead of Algorithm 1's thresholds.
+
+    Each decision's `why` gives the policy's probability of every skill; evaluation plays the most
+    probable one, so a small margin between the top two is a choice a little training can flip.
+    """
 
     name = "xpgrl-no-pg"
     wrapper = SkillEnv
     action_kind = "discrete"
+
+    def __init__(self, checkpoint: Path | None = None, seed: int = 0) -> None:
+        super().__init__(checkpoint, seed)
+        self.last_probabilities: np.ndarray | None = None
+
+    def wrapper_options(self) -> dict[str, Any]:
+        return {"explain": self.explain}
+
+    def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        normalized = self.normalization.normalize_obs(observation)
+        policy = self.model.policy
+        tensor, _ = policy.obs_to_tensor(normalized)
+        with torch.no_grad():
+            self.last_probabilities = policy.get_distribution(tensor).distribution.probs.cpu().numpy().reshape(-1)
+        return self.model.predict(normalized, state, episode_start, deterministic)
+
+    def explain(self) -> dict[str, Any]:
+        """The last decision's skill probabilities, as `why` (empty before any)."""
+        if self.last_probabilities is None:
+            return {}
+        return {"why": " ".join(f"p({skill.value})={p:.3f}" for skill, p in zip(SKILLS, self.last_probabilities))}
+
+
+def skill_probabilities(why: str) -> dict[str, float]:
+    """No-PG's `why` -> {skill: probability}; empty for any other agent's."""
+    return {skill: float(p) for skill, p in SKILL_PROBABILITY.findall(why or "")}
 
 
 class NoNBVAgent(XPGRLAgent):

@@ -8,6 +8,7 @@ Each step's explanation is `info["decision"]`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -27,12 +28,14 @@ POLICY_IMAGE_SIZE = (160, 120)
 class _PriorityEnv(gym.Wrapper):
     """Common loop: perceive, pick a branch from the action, plan it, execute it, perceive again.
 
-    Subclasses set `action_space` and `decide(action) -> Decision`.
+    Subclasses set `action_space` and `decide(action) -> Decision`. `explain`, if given, is the
+    agent's own account of its last action (e.g. No-PG's skill probabilities), added to the decision.
     """
 
     def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
-                 scorer: str = DEFAULT_SCORER) -> None:
+                 scorer: str = DEFAULT_SCORER, explain: Callable[[], dict[str, Any]] | None = None) -> None:
         super().__init__(env)
+        self.explain = explain
         self.image_size = image_size
         self.perception = PriorityPerception(use_nbv=use_nbv, scorer=scorer)
         width, height = image_size
@@ -60,7 +63,7 @@ class _PriorityEnv(gym.Wrapper):
                 self.perception.reset(frame)
             else:
                 self.perception.update(frame)
-        info["decision"] = decision.as_dict()
+        info["decision"] = decision.as_dict() | (self.explain() if self.explain is not None else {})
         return policy_observation(frame, self.image_size), reward, terminated, truncated, info
 
     def command(self, decision: Decision) -> Command:
@@ -110,8 +113,8 @@ class SkillEnv(_PriorityEnv):
     """The No-Priority-Guidance action: 0 grasp the target, 1 remove an occluder, 2 next-best view."""
 
     def __init__(self, env: gym.Env, use_nbv: bool = True, image_size: tuple[int, int] = POLICY_IMAGE_SIZE,
-                 scorer: str = DEFAULT_SCORER) -> None:
-        super().__init__(env, use_nbv, image_size, scorer)
+                 scorer: str = DEFAULT_SCORER, explain: Callable[[], dict[str, Any]] | None = None) -> None:
+        super().__init__(env, use_nbv, image_size, scorer, explain)
         self.action_space = spaces.Discrete(len(SKILLS))
 
     def decide(self, action: Any) -> Decision:

@@ -58,8 +58,12 @@ class PPOAgent:
         """The grasp scorer the policy was trained with (checkpoints from before the record: the analytic one)."""
         return str(self.checkpoint.config.get("perception", {}).get("scorer", UNRECORDED_SCORER))
 
+    def wrapper_options(self) -> dict[str, Any]:
+        """Keyword arguments of `wrapper` beyond the scorer (none here)."""
+        return {}
+
     def wrap(self, env: gym.Env) -> gym.Env:
-        wrapped = type(self).wrapper(env, scorer=self.scorer)
+        wrapped = type(self).wrapper(env, scorer=self.scorer, **self.wrapper_options())
         expected = self.checkpoint.observation_space
         if wrapped.observation_space != expected:
             raise ValueError(f"{self.name}: the wrapped env observes {wrapped.observation_space}, the checkpoint "
