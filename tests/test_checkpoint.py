@@ -156,6 +156,22 @@ def test_no_pg_explains_its_choice_with_the_skill_probabilities(saved):
     assert skill_probabilities("max Q push 0.312 >= grasp 0.120") == {}
 
 
+@pytest.mark.parametrize("agent_class, name", [(XPGRLAgent, "xpgrl"), (NoPriorityGuidanceAgent, "xpgrl-no-pg")])
+def test_a_sampled_policy_is_reseeded_per_episode_and_greedy_by_default(saved, agent_class, name):
+    directory, _ = saved[name]
+    observations = _observations(6)
+    greedy = agent_class(checkpoint=directory)
+
+    def episode(agent, seed: int) -> list:
+        agent.begin_episode(seed)
+        return [np.asarray(agent.predict(obs)[0]).tolist() for obs in observations]
+
+    assert episode(greedy, 1) == episode(greedy, 2) == [np.asarray(greedy.predict(o)[0]).tolist() for o in observations]
+    sampled = agent_class(checkpoint=directory, sample=True)
+    first = episode(sampled, 1)
+    assert episode(sampled, 2) != first and episode(sampled, 1) == first  # the scene's seed alone decides the draws
+
+
 def test_ablations_swap_only_their_wrapper(saved, checkpoint):
     from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
     from envs.mechanical_search_env import MechanicalSearchEnv

@@ -81,6 +81,7 @@ def test_explanation_compares_scores_with_thresholds():
     (["--agent", "random", "--image-size", "axb"], "WIDTHxHEIGHT"),
     (["--agent", "random", "--tau2", "0.2"], "--tau2 is for fixed-threshold"),
     (["--agent", "random", "--tau2-unseen", "0.9"], "--tau2-unseen is for fixed-threshold"),
+    (["--agent", "random", "--sample"], "--sample is for the PPO agents"),
     (["--agent", "fixed-threshold", "--tau1", "-0.1"], "tau1"),
 ])
 def test_demo_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, message):

@@ -12,6 +12,7 @@ from xpgrl_cli.eval_cmd import (
     AgentOption,
     CheckpointOption,
     ImageSizeOption,
+    SampleOption,
     SuiteSeedOption,
     Tau1Option,
     Tau2Option,
@@ -36,6 +37,7 @@ def demo(
     image_size: ImageSizeOption = "640x480",
     objects_dir: ObjectsDirOption = None,
     untrained: UntrainedOption = False,
+    sample: SampleOption = False,
     out: Annotated[Path, typer.Option(help="Folder for demo.gif, demo.json and steps/.")] = Path("runs/demo"),
 ) -> None:
     """Play scene (objects, scene, suite seed) once and write OUT/demo.gif, OUT/demo.json, OUT/steps/step_XX.png.
@@ -43,7 +45,7 @@ def demo(
     For the pixel-wise baselines each picture also shows the Q-map of every branch beside the camera view.
     """
     size = parse_image_size(image_size)
-    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, untrained=untrained)
+    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, untrained=untrained, sample=sample)
     writable_dir(out)
     checked_objects_dir(objects_dir)
     from agents.runners.demo import record_demo

@@ -35,7 +35,7 @@ def parse_image_size(text: str) -> tuple[int, int]:
 
 def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2: float | None,
                   tau2_unseen: float | None = None, scorer: str | None = None,
-                  untrained: bool = False) -> dict[str, Any]:
+                  untrained: bool = False, sample: bool = False) -> dict[str, Any]:
     """The agent's constructor options from the command line; a one-line error for a bad combination."""
     from agents.registry import NEEDS_CHECKPOINT, UnknownAgentError, check_name, is_available, status, train_hint, trainer
 
@@ -75,6 +75,10 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
         if scorer not in ("analytic", "learned") and not Path(scorer).is_dir():
             raise typer.BadParameter(f"--scorer must be analytic, learned or a grasp-model folder, got {scorer!r}")
         options["scorer"] = scorer
+    if sample:
+        if trainer(agent) != "ppo":
+            raise typer.BadParameter(f"--sample is for the PPO agents (xpgrl, xpgrl-no-pg, xpgrl-no-nbv), not {agent!r}")
+        options["sample"] = True
     return options
 
 
@@ -106,6 +110,8 @@ ScorerOption = Annotated[str | None, typer.Option(
     help="Grasp scorer (fixed-threshold): learned (default, the shipped model), analytic or a model folder.")]
 UntrainedOption = Annotated[bool, typer.Option(help="Baselines: freshly seeded networks instead of the trained "
                                                     "ones (what learning adds is measured against it).")]
+SampleOption = Annotated[bool, typer.Option(help="PPO agents: play the policy's sampled action (seeded per scene, "
+                                                 "as its training rollouts did) instead of its most probable one.")]
 ImageSizeOption = Annotated[str, typer.Option(help="Eye-in-hand camera WIDTHxHEIGHT (smaller is faster; "
                                                    "the paper's is 640x480).")]
 
@@ -134,6 +140,7 @@ def eval_command(
     allow_mixed: Annotated[bool, typer.Option(help="Add to records made by another commit or env/perception "
                                                    "configuration (the rows keep theirs).")] = False,
     untrained: UntrainedOption = False,
+    sample: SampleOption = False,
 ) -> None:
     """Play every (object count, scene) pair, appending to OUT/episodes.csv and OUT/steps.csv.
 
@@ -148,7 +155,7 @@ def eval_command(
         counts, suite_seed, scenes = preset_suite(preset, objects, suite_seed, scenes)
     scenes = 100 if scenes is None else scenes
     size = parse_image_size(image_size)
-    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, scorer, untrained)
+    options = agent_options(agent, checkpoint, tau1, tau2, tau2_unseen, scorer, untrained, sample)
     writable_dir(out)
     checked_objects_dir(objects_dir)
     where = checked_backend(backend, address)

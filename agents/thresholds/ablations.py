@@ -22,15 +22,16 @@ class NoPriorityGuidanceAgent(XPGRLAgent):
     """No-PG: the same network picks the primitive itself (Discrete(3)) instead of Algorithm 1's thresholds.
 
     Each decision's `why` gives the policy's probability of every skill; evaluation plays the most
-    probable one, so a small margin between the top two is a choice a little training can flip.
+    probable one (or, with `sample`, draws one), so a small margin between the top two is a choice a
+    little training can flip.
     """
 
     name = "xpgrl-no-pg"
     wrapper = SkillEnv
     action_kind = "discrete"
 
-    def __init__(self, checkpoint: Path | None = None, seed: int = 0) -> None:
-        super().__init__(checkpoint, seed)
+    def __init__(self, checkpoint: Path | None = None, seed: int = 0, sample: bool = False) -> None:
+        super().__init__(checkpoint, seed, sample)
         self.last_probabilities: np.ndarray | None = None
 
     def wrapper_options(self) -> dict[str, Any]:
@@ -43,7 +44,7 @@ class NoPriorityGuidanceAgent(XPGRLAgent):
         tensor, _ = policy.obs_to_tensor(normalized)
         with torch.no_grad():
             self.last_probabilities = policy.get_distribution(tensor).distribution.probs.cpu().numpy().reshape(-1)
-        return self.model.predict(normalized, state, episode_start, deterministic)
+        return self.model.predict(normalized, state, episode_start, deterministic and not self.sample)
 
     def explain(self) -> dict[str, Any]:
         """The last decision's skill probabilities, as `why` (empty before any)."""

@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from agents.common.checkpoint import CONFIG, CheckpointError, load_checkpoint
 from agents.thresholds.wrappers import ThresholdEnv
@@ -32,7 +33,7 @@ class PPOAgent:
     action_kind: ClassVar[str]
     """"box" (thresholds) or "discrete" (skills): what the checkpoint's action space must be."""
 
-    def __init__(self, checkpoint: Path | None = None, seed: int = 0) -> None:
+    def __init__(self, checkpoint: Path | None = None, seed: int = 0, sample: bool = False) -> None:
         directory = Path(checkpoint) if checkpoint is not None else self.shipped_checkpoint()
         loaded = load_checkpoint(directory, self.name)
         kind = loaded.config["action"]["kind"]
@@ -41,7 +42,9 @@ class PPOAgent:
         self.checkpoint = loaded
         self.model = loaded.model
         self.normalization = loaded.normalization
-        self.seed = seed  # predict is deterministic by default; kept for the registry's common constructor
+        self.seed = seed
+        self.sample = sample
+        """Play the policy's sampled action (as in training rollouts) instead of its most probable one."""
 
     @classmethod
     def shipped_checkpoint(cls) -> Path:
@@ -70,10 +73,17 @@ class PPOAgent:
                              f"was trained on {expected}")
         return wrapped
 
+    def begin_episode(self, episode_seed: int) -> None:
+        """Reseed the sampling per episode (torch's generator, which SB3 samples from), so a sampled
+        episode depends on its scene and `seed` only, not on which worker played what before."""
+        if self.sample:
+            torch.manual_seed(int(np.random.SeedSequence([self.seed, episode_seed]).generate_state(1)[0]))
+
     def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """Normalise as VecNormalize(training=False) would, then SB3's `predict`."""
-        return self.model.predict(self.normalization.normalize_obs(observation), state, episode_start, deterministic)
+        """Normalise as VecNormalize(training=False) would, then SB3's `predict` (sampled if `sample`)."""
+        return self.model.predict(self.normalization.normalize_obs(observation), state, episode_start,
+                                  deterministic and not self.sample)
 
 
 class XPGRLAgent(PPOAgent):
