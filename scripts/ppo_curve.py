@@ -1,10 +1,11 @@
 """A PPO run's learning curve on a validation suite: every periodic checkpoint evaluated on the same scenes.
 
-Usage: python scripts/ppo_curve.py RUN [--scenes 10] [--objects 5,10,15,20] [--suite-seed 1] [--workers 1] [--out DIR]
+Usage: python scripts/ppo_curve.py RUN [--scenes 10] [--objects 5,10,15,20] [--suite-seed 1] [--workers 1] [--sample] [--out DIR]
 
 RUN is an `xpgrl train` folder of a PPO agent (`xpgrl`, `xpgrl-no-pg`, `xpgrl-no-nbv`). Each of its
 `checkpoints/step_XXXXXX/` (and `final/`) plays scenes 0..N-1 of the suite at every object count
-into DIR/step_XXXXXX/ (default DIR: RUN/validation), resumably: a rerun evaluates only what is new.
+into DIR/step_XXXXXX/ (default DIR: RUN/validation, or RUN/validation-sampled with --sample, which plays
+the policy's sampled actions as `xpgrl eval --sample` does), resumably: a rerun evaluates only what is new.
 Writes DIR/curve.csv (per checkpoint: episodes, success %, mean motions, efficiency at the limit and
 the share of motions that were infeasible, the No-PG ablation's failure, the share that were camera
 moves, the median thresholds of the threshold agents, and No-PG's median margin between its two most
@@ -71,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--objects", default="5,10,15,20")
     parser.add_argument("--suite-seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--sample", action="store_true", help="play sampled actions instead of the most probable")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if error := refusal(args.suite_seed, "validate on a validation suite (1)"):
@@ -87,12 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     from reports.records import load_episodes, load_steps
 
     agent = json.loads((args.run / "config.json").read_text())["agent"]
-    out = args.out or args.run / "validation"
+    out = args.out or args.run / ("validation-sampled" if args.sample else "validation")
+    options = {"sample": True} if args.sample else {}
     rows = []
     for steps, folder in found:
         target = out / f"step_{steps:06d}"
         try:
-            evaluate(agent, {"checkpoint": folder}, objects=counts, scenes=args.scenes, suite_seed=args.suite_seed,
+            evaluate(agent, {"checkpoint": folder, **options}, objects=counts, scenes=args.scenes, suite_seed=args.suite_seed,
                      workers=args.workers, out=target, progress=False)
         except EvaluationError as error:
             sys.exit(f"error: {error}")
@@ -104,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
     curve = pd.DataFrame(rows).set_index("steps")
     curve.to_csv(out / "curve.csv")
-    plot_learning_curve(curve, out / "learning_curve.png", f"{agent}: validation suite {args.suite_seed}")
+    plot_learning_curve(curve, out / "learning_curve.png",
+                        f"{agent}{' (sampled)' if args.sample else ''}: validation suite {args.suite_seed}")
     return 0
 
 
