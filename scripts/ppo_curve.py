@@ -1,11 +1,13 @@
 """A PPO run's learning curve on a validation suite: every periodic checkpoint evaluated on the same scenes.
 
-Usage: python scripts/ppo_curve.py RUN [--scenes 10] [--objects 5,10,15,20] [--suite-seed 1] [--workers 1] [--sample] [--out DIR]
+Usage: python scripts/ppo_curve.py RUN [--scenes 10] [--objects 5,10,15,20] [--suite-seed 1] [--workers 1]
+       [--sample | --greedy] [--out DIR]
 
 RUN is an `xpgrl train` folder of a PPO agent (`xpgrl`, `xpgrl-no-pg`, `xpgrl-no-nbv`). Each of its
 `checkpoints/step_XXXXXX/` (and `final/`) plays scenes 0..N-1 of the suite at every object count
-into DIR/step_XXXXXX/ (default DIR: RUN/validation, or RUN/validation-sampled with --sample, which plays
-the policy's sampled actions as `xpgrl eval --sample` does), resumably: a rerun evaluates only what is new.
+into DIR/step_XXXXXX/, resumably: a rerun evaluates only what is new. The agent plays as `xpgrl eval`
+plays it (No-PG sampled, the others greedy) into DIR = RUN/validation by default; --sample or --greedy
+force one mode, into RUN/validation-sampled or RUN/validation-greedy.
 Writes DIR/curve.csv (per checkpoint: episodes, success %, mean motions, efficiency at the limit and
 the share of motions that were infeasible, the No-PG ablation's failure, the share that were camera
 moves, the median thresholds of the threshold agents, and No-PG's median margin between its two most
@@ -72,7 +74,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--objects", default="5,10,15,20")
     parser.add_argument("--suite-seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--sample", action="store_true", help="play sampled actions instead of the most probable")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--sample", action="store_true", help="play sampled actions")
+    mode.add_argument("--greedy", action="store_true", help="play the most probable actions")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if error := refusal(args.suite_seed, "validate on a validation suite (1)"):
@@ -89,8 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     from reports.records import load_episodes, load_steps
 
     agent = json.loads((args.run / "config.json").read_text())["agent"]
-    out = args.out or args.run / ("validation-sampled" if args.sample else "validation")
-    options = {"sample": True} if args.sample else {}
+    forced = "sampled" if args.sample else "greedy" if args.greedy else None
+    out = args.out or args.run / (f"validation-{forced}" if forced else "validation")
+    options = {"sample": forced == "sampled"} if forced else {}
     rows = []
     for steps, folder in found:
         target = out / f"step_{steps:06d}"
@@ -108,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     curve = pd.DataFrame(rows).set_index("steps")
     curve.to_csv(out / "curve.csv")
     plot_learning_curve(curve, out / "learning_curve.png",
-                        f"{agent}{' (sampled)' if args.sample else ''}: validation suite {args.suite_seed}")
+                        f"{agent}{f' ({forced})' if forced else ''}: validation suite {args.suite_seed}")
     return 0
 
 

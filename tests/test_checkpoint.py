@@ -145,7 +145,7 @@ def test_agent_applies_the_saved_normalisation(saved):
 def test_no_pg_explains_its_choice_with_the_skill_probabilities(saved):
     from agents.thresholds.ablations import skill_probabilities
 
-    skills = NoPriorityGuidanceAgent(checkpoint=saved["xpgrl-no-pg"][0])
+    skills = NoPriorityGuidanceAgent(checkpoint=saved["xpgrl-no-pg"][0], sample=False)
     assert skills.explain() == {}
     for obs in _observations(3):
         action, _ = skills.predict(obs)
@@ -157,10 +157,10 @@ def test_no_pg_explains_its_choice_with_the_skill_probabilities(saved):
 
 
 @pytest.mark.parametrize("agent_class, name", [(XPGRLAgent, "xpgrl"), (NoPriorityGuidanceAgent, "xpgrl-no-pg")])
-def test_a_sampled_policy_is_reseeded_per_episode_and_greedy_by_default(saved, agent_class, name):
+def test_a_sampled_policy_is_reseeded_per_episode(saved, agent_class, name):
     directory, _ = saved[name]
     observations = _observations(6)
-    greedy = agent_class(checkpoint=directory)
+    greedy = agent_class(checkpoint=directory, sample=False)
 
     def episode(agent, seed: int) -> list:
         agent.begin_episode(seed)
@@ -170,6 +170,11 @@ def test_a_sampled_policy_is_reseeded_per_episode_and_greedy_by_default(saved, a
     sampled = agent_class(checkpoint=directory, sample=True)
     first = episode(sampled, 1)
     assert episode(sampled, 2) != first and episode(sampled, 1) == first  # the scene's seed alone decides the draws
+
+
+def test_no_pg_samples_by_default_and_xpgrl_is_greedy(saved):
+    assert NoPriorityGuidanceAgent(checkpoint=saved["xpgrl-no-pg"][0]).sample is True
+    assert XPGRLAgent(checkpoint=saved["xpgrl"][0]).sample is False
 
 
 def test_ablations_swap_only_their_wrapper(saved, checkpoint):

@@ -421,6 +421,7 @@ def test_eval_cli_prints_the_summary(tmp_path, capsys):
     (["--agent", "random", "--image-size", "640"], "WIDTHxHEIGHT"),
     (["--agent", "random", "--tau1", "0.3"], "--tau1 is for fixed-threshold"),
     (["--agent", "vpg", "--sample"], "--sample is for the PPO agents"),
+    (["--agent", "fixed-threshold", "--greedy"], "--greedy is for the PPO agents"),
     (["--agent", "fixed-threshold", "--tau2", "1.5"], "tau2"),
     (["--agent", "xpgrl", "--checkpoint", "/no/such/folder"], "does not exist"),
     (["--agent", "random", "--checkpoint", str(REPO / "agents" / "checkpoints" / "xpgrl")], "'random' has no weights"),

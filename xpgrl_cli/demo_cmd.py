@@ -37,7 +37,7 @@ def demo(
     image_size: ImageSizeOption = "640x480",
     objects_dir: ObjectsDirOption = None,
     untrained: UntrainedOption = False,
-    sample: SampleOption = False,
+    sample: SampleOption = None,
     out: Annotated[Path, typer.Option(help="Folder for demo.gif, demo.json and steps/.")] = Path("runs/demo"),
 ) -> None:
     """Play scene (objects, scene, suite seed) once and write OUT/demo.gif, OUT/demo.json, OUT/steps/step_XX.png.

@@ -35,7 +35,7 @@ def parse_image_size(text: str) -> tuple[int, int]:
 
 def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2: float | None,
                   tau2_unseen: float | None = None, scorer: str | None = None,
-                  untrained: bool = False, sample: bool = False) -> dict[str, Any]:
+                  untrained: bool = False, sample: bool | None = None) -> dict[str, Any]:
     """The agent's constructor options from the command line; a one-line error for a bad combination."""
     from agents.registry import NEEDS_CHECKPOINT, UnknownAgentError, check_name, is_available, status, train_hint, trainer
 
@@ -75,10 +75,11 @@ def agent_options(agent: str, checkpoint: Path | None, tau1: float | None, tau2:
         if scorer not in ("analytic", "learned") and not Path(scorer).is_dir():
             raise typer.BadParameter(f"--scorer must be analytic, learned or a grasp-model folder, got {scorer!r}")
         options["scorer"] = scorer
-    if sample:
+    if sample is not None:
         if trainer(agent) != "ppo":
-            raise typer.BadParameter(f"--sample is for the PPO agents (xpgrl, xpgrl-no-pg, xpgrl-no-nbv), not {agent!r}")
-        options["sample"] = True
+            flag = "--sample" if sample else "--greedy"
+            raise typer.BadParameter(f"{flag} is for the PPO agents (xpgrl, xpgrl-no-pg, xpgrl-no-nbv), not {agent!r}")
+        options["sample"] = sample
     return options
 
 
@@ -110,8 +111,10 @@ ScorerOption = Annotated[str | None, typer.Option(
     help="Grasp scorer (fixed-threshold): learned (default, the shipped model), analytic or a model folder.")]
 UntrainedOption = Annotated[bool, typer.Option(help="Baselines: freshly seeded networks instead of the trained "
                                                     "ones (what learning adds is measured against it).")]
-SampleOption = Annotated[bool, typer.Option(help="PPO agents: play the policy's sampled action (seeded per scene, "
-                                                 "as its training rollouts did) instead of its most probable one.")]
+SampleOption = Annotated[bool | None, typer.Option(
+    "--sample/--greedy", help="PPO agents: play the policy's sampled action (seeded per scene, as its training "
+                              "rollouts did) or its most probable one; default: the agent's own (xpgrl-no-pg "
+                              "samples, xpgrl and xpgrl-no-nbv are greedy).", show_default=False)]
 ImageSizeOption = Annotated[str, typer.Option(help="Eye-in-hand camera WIDTHxHEIGHT (smaller is faster; "
                                                    "the paper's is 640x480).")]
 
@@ -140,7 +143,7 @@ def eval_command(
     allow_mixed: Annotated[bool, typer.Option(help="Add to records made by another commit or env/perception "
                                                    "configuration (the rows keep theirs).")] = False,
     untrained: UntrainedOption = False,
-    sample: SampleOption = False,
+    sample: SampleOption = None,
 ) -> None:
     """Play every (object count, scene) pair, appending to OUT/episodes.csv and OUT/steps.csv.
 

@@ -21,16 +21,18 @@ SKILL_PROBABILITY = re.compile(r"p\((\w+)\)=([0-9.]+)")
 class NoPriorityGuidanceAgent(XPGRLAgent):
     """No-PG: the same network picks the primitive itself (Discrete(3)) instead of Algorithm 1's thresholds.
 
-    Each decision's `why` gives the policy's probability of every skill; evaluation plays the most
-    probable one (or, with `sample`, draws one), so a small margin between the top two is a choice a
-    little training can flip.
+    Each decision's `why` gives the policy's probability of every skill. It samples its skill by
+    default (`sample=False` plays the most probable one): its policy is a mixture that depends little
+    on the state (about 0.3 grasp, 0.1 remove, 0.6 look), so the most probable skill is a camera move
+    in almost every state; on validation suite 1 (10 scenes per count) the greedy policy solved 12.5 %
+    and the sampled one 62.5 % (README, "Agents").
     """
 
     name = "xpgrl-no-pg"
     wrapper = SkillEnv
     action_kind = "discrete"
 
-    def __init__(self, checkpoint: Path | None = None, seed: int = 0, sample: bool = False) -> None:
+    def __init__(self, checkpoint: Path | None = None, seed: int = 0, sample: bool = True) -> None:
         super().__init__(checkpoint, seed, sample)
         self.last_probabilities: np.ndarray | None = None
 
