@@ -72,6 +72,10 @@ def test_explanation_compares_scores_with_thresholds():
     assert fallback[2] == "next_best_view unavailable: fell back to grasp_target"
     skill = explain(step | {"tau1": None, "tau2": None, "acted_on": None, "action": "move_camera"}, {})
     assert "no thresholds" in skill[0] and skill[1] == "acted on: the camera"
+    why = "p(grasp_target)=0.325 p(remove_occluder)=0.062 p(next_best_view)=0.612"  # No-PG: no cell, no angle
+    no_pg = explain(step | {"tau1": None, "tau2": None, "acted_on": None, "action": "move_camera", "why": why,
+                            "pixel": "", "angle": None}, {})
+    assert no_pg[1] == f"why: {why}" and no_pg[2] == "acted on: the camera"
 
 
 @pytest.mark.parametrize("argv, message", [

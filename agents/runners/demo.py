@@ -69,8 +69,9 @@ def explain(step: Row, names: dict[int, str], why: str = "") -> list[str]:
             lines.append(f"{rule.value} unavailable: fell back to {step['branch']}")
     elif q_target is not None:
         lines.append(f"Q_target {q_target:.2f}, Q_occlude {q_occlude:.2f} (no thresholds: the agent picks the skill)")
-    if step.get("why"):  # a pixel-wise baseline: why its branch, where and at which angle, each branch's best Q
+    if step.get("why"):  # a pixel-wise baseline: why its branch; No-PG: its probability of each skill
         lines.append(f"why: {step['why']}")
+    if step.get("angle") is not None:  # a pixel-wise baseline: where and at which angle, each branch's best Q
         best = ", ".join(f"{label} {step[f'q_{label}']:.2f}" for label in ("grasp", "push", "move")
                          if step.get(f"q_{label}") is not None)
         lines.append(f"cell (row col) {step['pixel']}, angle {step['angle']:.1f} deg; max Q {best}")
