@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 import shutil
 from pathlib import Path
 
@@ -213,6 +214,38 @@ def test_shipped_checkpoints_load_and_are_small(agent):
         load_checkpoint(directory, agent)
     else:  # the pixel-wise baselines: module checkpoints, loaded by the agent from its shipped folder
         make_agent(agent)
+
+
+def _seed_folders() -> list[Path]:
+    from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS
+
+    return sorted(p for p in SHIPPED_CHECKPOINTS.iterdir() if p.is_dir() and p.name not in AGENTS)
+
+
+def test_every_shipped_folder_is_an_agent_or_one_of_its_training_seeds():
+    for folder in _seed_folders():
+        agent, _, seed = folder.name.rpartition("-seed")
+        assert agent in AGENTS and trainer(agent) == "ppo" and seed.isdigit(), folder.name
+
+
+@pytest.mark.parametrize("folder", _seed_folders(), ids=lambda p: p.name)
+def test_extra_seeds_load_are_small_and_match_the_shipped_run_but_for_the_seed(folder):
+    from agents.thresholds.xpgrl import SHIPPED_CHECKPOINTS
+
+    agent, _, seed = folder.name.rpartition("-seed")
+    load_checkpoint(folder, agent)
+    assert sum(p.stat().st_size for p in folder.iterdir()) <= 10 * 2**20
+    assert not (folder / OPTIMIZER).exists()
+    mine, shipped = (json.loads((d / "provenance.json").read_text()) for d in (folder, SHIPPED_CHECKPOINTS / agent))
+    assert mine["seed"] == int(seed) != shipped["seed"]
+    assert (mine["commit"], mine["steps"], mine["n_envs"]) == (shipped["commit"], shipped["steps"], shipped["n_envs"])
+
+    def without_seed(command: str) -> str:
+        return re.sub(r"--seed \d+|--out \S+", "", command)
+
+    assert without_seed(mine["command"]) == without_seed(shipped["command"])
+    configs = [json.loads((d / CONFIG).read_text()) for d in (folder, SHIPPED_CHECKPOINTS / agent)]
+    assert configs[0] | {"num_timesteps": 0} == configs[1] | {"num_timesteps": 0}  # same network, spaces, scorer
 
 
 # Refusals: each one a CheckpointError with one line naming the file.
