@@ -41,12 +41,14 @@ class NoPriorityGuidanceAgent(XPGRLAgent):
 
     def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        normalized = self.normalization.normalize_obs(observation)
+        """SB3's `predict` for one observation, keeping the distribution it acts from (one forward pass)."""
         policy = self.model.policy
-        tensor, _ = policy.obs_to_tensor(normalized)
+        tensor, _ = policy.obs_to_tensor(self.normalization.normalize_obs(observation))
         with torch.no_grad():
-            self.last_probabilities = policy.get_distribution(tensor).distribution.probs.cpu().numpy().reshape(-1)
-        return self.model.predict(normalized, state, episode_start, deterministic and not self.sample)
+            distribution = policy.get_distribution(tensor)
+            action = distribution.get_actions(deterministic=deterministic and not self.sample)
+        self.last_probabilities = distribution.distribution.probs.cpu().numpy().reshape(-1)
+        return action.cpu().numpy().reshape(()), state
 
     def explain(self) -> dict[str, Any]:
         """The last decision's skill probabilities, as `why` (empty before any)."""
