@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 from pathlib import Path
@@ -48,6 +49,18 @@ def checkpoints(run: Path) -> list[tuple[int, Path]]:
     if (final / "config.json").is_file():
         found.append((int(json.loads((final / "config.json").read_text())["num_timesteps"]), final))
     return sorted({steps: folder for steps, folder in sorted(found)}.items())  # final/ replaces its step's twin
+
+
+def point_summary(row: dict[str, float]) -> str:
+    """One curve point as a line; thresholds only for threshold agents, the skill margin only for No-PG."""
+    parts = [f"{row['success_rate']:.1f} % solved", f"{row['mean_motions']:.2f} motions",
+             f"{100 * row['infeasible_share']:.1f} % of motions infeasible"]
+    if not math.isnan(row["tau1_median"]):
+        parts.append(f"median tau1 {row['tau1_median']:.2f} tau2 {row['tau2_median']:.2f}")
+    parts.append(f"{100 * row['view_share']:.0f} % camera moves")
+    if not math.isnan(row["margin_median"]):
+        parts.append(f"median skill margin {row['margin_median']:.2f}")
+    return ", ".join(parts)
 
 
 def curve_row(steps: int, episodes: pd.DataFrame, decisions: pd.DataFrame | None = None) -> dict[str, float]:
@@ -105,11 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         except EvaluationError as error:
             sys.exit(f"error: {error}")
         rows.append(curve_row(steps, load_episodes(target / "episodes.csv"), load_steps(target / "steps.csv")))
-        print(f"step {steps}: {rows[-1]['success_rate']:.1f} % solved, {rows[-1]['mean_motions']:.2f} motions, "
-              f"{100 * rows[-1]['infeasible_share']:.1f} % of motions infeasible, median tau1 "
-              f"{rows[-1]['tau1_median']:.2f} tau2 {rows[-1]['tau2_median']:.2f}, "
-              f"{100 * rows[-1]['view_share']:.0f} % camera moves, median skill margin {rows[-1]['margin_median']:.2f}",
-              flush=True)
+        print(f"step {steps}: {point_summary(rows[-1])}", flush=True)
     curve = pd.DataFrame(rows).set_index("steps")
     curve.to_csv(out / "curve.csv")
     plot_learning_curve(curve, out / "learning_curve.png",

@@ -55,6 +55,10 @@ def test_a_curve_point_counts_successes_motions_and_infeasible_motions(script):
                                    "p(grasp_target)=0.300 p(remove_occluder)=0.300 p(next_best_view)=0.400", ""]})
     row = script.curve_row(4096, episodes, skills)
     assert row["view_share"] == 0.75 and row["margin_median"] == pytest.approx(0.1)  # margins 0.1, 0.5, 0.1
+    line = script.point_summary(row)
+    assert "75 % camera moves" in line and "median skill margin 0.10" in line and "tau1" not in line
+    line = script.point_summary(script.curve_row(4096, episodes, decisions))
+    assert "median tau1 0.40 tau2 0.50" in line and "margin" not in line
 
 
 def test_the_test_suite_and_an_empty_run_are_refused(script, tmp_path):
