@@ -1,0 +1,104 @@
+#!/usr/bin/env bash
+# The one retraining of every learned agent under `realistic` sensing, and the measurements and final figures
+# that follow it: the commands the retraining of issues 24, 25 and 28 ran, in order, one long job at a time.
+# Every `xpgrl train`, `eval`, `tune` and `analyse ppo-curve` resumes, so running a stage again continues where
+# it stopped. Run it from a checkout pinned at the retraining commit:
+#
+#   bash scripts/retraining.sh all        # or one stage: stage1 | stage2 | measure | final
+#
+# RUNS (default runs/retrain) holds everything; nothing is shipped by the script.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+T=${RUNS:-runs/retrain}
+X=${XPGRL:-xpgrl}  # the CLI; e.g. "python3 -m xpgrl_cli" with PYTHONPATH at another checkout
+mkdir -p "$T"
+VALIDATION="--objects 5,10,15,20 --scenes 25 --suite-seed 1 --sensing realistic --workers 2"
+
+# Stage 1 (issue 28): seed 0 of xpgrl in three variants at the full budget, each on validation suite 1.
+stage1() {
+  variant() {  # name, train flags...
+    local name=$1; shift
+    $X train --agent xpgrl --seed 0 --out "$T/xpgrl-seed0-$name" --sensing realistic "$@"
+    $X eval --agent xpgrl --checkpoint "$T/xpgrl-seed0-$name/final" $VALIDATION --out "$T/val-xpgrl-seed0-$name"
+  }
+  variant beta-ml --motions-left --action-dist beta
+  variant beta --no-motions-left --action-dist beta
+  variant squashed-ml --motions-left --action-dist squashed
+}
+
+# The variant kept: the highest mean efficiency at the motion limit on validation suite 1 (ties: success).
+chosen() { python3 scripts/retraining_choice.py "$T"; }
+flags() {
+  local kept; kept=$(chosen)
+  case $kept in
+    beta-ml) echo "--action-dist beta --motions-left" ;;
+    beta) echo "--action-dist beta --no-motions-left" ;;
+    squashed-ml) echo "--action-dist squashed --motions-left" ;;
+    *) echo "retraining: no flags for variant '$kept'" >&2; return 1 ;;
+  esac
+}
+tuned() {  # fixed-threshold's constants grid-searched under `realistic` (the first row of grid.csv)
+  python3 -c "import pandas as pd; r = pd.read_csv('$T/threshold-grid/grid.csv').iloc[0]; print(r.tau1, r.tau2)"
+}
+
+# Stage 2 (issues 25, 28): seeds 1 and 2 and both ablations with the kept flags, then the three baselines.
+stage2() {
+  local flags_kept; flags_kept=$(flags)
+  for seed in 1 2; do
+    $X train --agent xpgrl --seed $seed --out "$T/xpgrl-seed$seed" --sensing realistic $flags_kept
+    $X eval --agent xpgrl --checkpoint "$T/xpgrl-seed$seed/final" $VALIDATION --out "$T/val-xpgrl-seed$seed"
+  done
+  $X train --agent xpgrl-no-nbv --seed 0 --out "$T/xpgrl-no-nbv" --sensing realistic $flags_kept
+  $X train --agent xpgrl-no-pg --seed 0 --out "$T/xpgrl-no-pg" --sensing realistic $flags_kept
+  for agent in vpg hierarchical mpgnet; do $X train --agent $agent --seed 0 --out "$T/$agent" --sensing realistic; done
+}
+
+# Measurements on validation suite 1 (issues 24, 25, 28).
+measure() {
+  # fixed-threshold's constants again under `realistic`
+  $X tune thresholds --tau1 0.05,0.15,0.3,0.5,0.7 --tau2 0.05,0.2,0.4 $VALIDATION --out "$T/threshold-grid"
+  local tau1 tau2; read -r tau1 tau2 < <(tuned)
+  # the floor picture, 100 scenes per count under both presets, and the scorer's in-episode AUROC and ECE
+  for S in realistic ideal; do
+    local floor="--objects 5,10,15,20 --scenes 100 --suite-seed 1 --sensing $S --workers 2"
+    $X eval --agent fixed-threshold --tau1 "$tau1" --tau2 "$tau2" $floor --out "$T/floor/$S/fixed-threshold"
+    for A in random random-any; do $X eval --agent $A $floor --out "$T/floor/$S/$A"; done
+    $X grasp-model judge --records "$T/floor/$S/fixed-threshold" --out "$T/judge/$S"
+  done
+  # what test-time learning changes: each baseline frozen and learning
+  for B in vpg hierarchical mpgnet; do
+    for MODE in frozen no-frozen; do
+      $X eval --agent $B --checkpoint "$T/$B/final" $VALIDATION --$MODE --out "$T/ttl/$MODE/$B"
+    done
+  done
+  # the shipped xpgrl run's learning curve, every checkpoint with its threshold diagnostics
+  $X analyse ppo-curve "$T/xpgrl-seed0-$(chosen)" --scenes 10 --workers 2
+}
+
+# Final figures: every agent on suite seed 8, 100 scenes per count, then the table paired against xpgrl.
+final() {
+  local E="--objects 5,10,15,20 --scenes 100 --suite-seed 8 --sensing realistic --workers 2" O=$T/test8
+  local tau1 tau2; read -r tau1 tau2 < <(tuned)
+  $X eval --agent xpgrl --checkpoint "$T/xpgrl-seed0-$(chosen)/final" $E --out $O/xpgrl-seed0
+  for seed in 1 2; do $X eval --agent xpgrl --checkpoint "$T/xpgrl-seed$seed/final" $E --out $O/xpgrl-seed$seed; done
+  for A in xpgrl-no-nbv xpgrl-no-pg vpg hierarchical mpgnet; do
+    $X eval --agent $A --checkpoint "$T/$A/final" $E --out $O/$A
+  done
+  $X eval --agent fixed-threshold --tau1 "$tau1" --tau2 "$tau2" $E --out $O/fixed-threshold
+  for A in random random-any; do $X eval --agent $A $E --out $O/$A; done
+  $X analyse final-table xpgrl=$O/xpgrl-seed0,$O/xpgrl-seed1,$O/xpgrl-seed2 xpgrl-no-nbv=$O/xpgrl-no-nbv \
+    xpgrl-no-pg=$O/xpgrl-no-pg vpg=$O/vpg hierarchical=$O/hierarchical mpgnet=$O/mpgnet \
+    fixed-threshold=$O/fixed-threshold random=$O/random random-any=$O/random-any \
+    --reference xpgrl --suite-seed 8 --out "$T/final-table"
+  # the baselines' untrained weights: the trained ones must stand above them
+  for B in vpg hierarchical mpgnet; do $X eval --agent $B --untrained $E --out $O/untrained-$B; done
+}
+
+case ${1:-all} in
+  stage1) stage1 ;;
+  stage2) stage2 ;;
+  measure) measure ;;
+  final) final ;;
+  all) stage1; stage2; measure; final ;;
+  *) echo "usage: bash scripts/retraining.sh [all|stage1|stage2|measure|final]" >&2; exit 2 ;;
+esac

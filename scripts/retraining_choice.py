@@ -1,0 +1,31 @@
+"""Issue 28's choice in the retraining: the seed-0 variant with the highest mean efficiency at the motion limit
+on validation suite 1 (ties: mean success), the rule `xpgrl tune thresholds` uses. Prints every variant's
+figures to stderr and the kept variant's name to stdout.
+
+    python3 scripts/retraining_choice.py runs/retrain
+"""
+
+import sys
+from pathlib import Path
+
+from agents.runners.records import load_episodes
+from reports.metrics import metrics
+
+
+def main(folder: Path) -> str:
+    rows = []
+    for records in sorted(folder.glob("val-xpgrl-seed0-*")):
+        per_count = metrics(load_episodes(records / "episodes.csv"), by=("objects",))
+        rows.append((float(per_count.efficiency_at_limit.mean()), float(per_count.success_rate.mean()),
+                     records.name.removeprefix("val-xpgrl-seed0-"), per_count))
+    if not rows:
+        sys.exit(f"error: no val-xpgrl-seed0-* records in {folder}")
+    rows.sort(key=lambda r: (r[0], r[1]), reverse=True)
+    for efficiency, success, name, per_count in rows:
+        print(f"{name}: mean efficiency at the limit {efficiency:.2f}, mean success {success:.1f} %, "
+              f"success by count {'/'.join(f'{v:.0f}' for v in per_count.success_rate)}", file=sys.stderr)
+    return rows[0][2]
+
+
+if __name__ == "__main__":
+    print(main(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/retrain")))
