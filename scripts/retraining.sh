@@ -58,11 +58,11 @@ measure() {
   # fixed-threshold's constants again under `realistic`
   $X tune thresholds --tau1 0.05,0.15,0.3,0.5,0.7 --tau2 0.05,0.2,0.4 $VALIDATION --out "$T/threshold-grid"
   local tau1 tau2; read -r tau1 tau2 < <(tuned)
-  # the floor picture, 100 scenes per count under both presets, and the scorer's in-episode AUROC and ECE
+  # the floor picture (random against fixed-threshold), 100 scenes per count under both presets, and the scorer's in-episode AUROC and ECE
   for S in realistic ideal; do
     local floor="--objects 5,10,15,20 --scenes 100 --suite-seed 1 --sensing $S --workers 2"
     $X eval --agent fixed-threshold --tau1 "$tau1" --tau2 "$tau2" $floor --out "$T/floor/$S/fixed-threshold"
-    for A in random random-any; do $X eval --agent $A $floor --out "$T/floor/$S/$A"; done
+    $X eval --agent random $floor --out "$T/floor/$S/random"
     $X grasp-model judge --records "$T/floor/$S/fixed-threshold" --out "$T/judge/$S"
   done
   # what test-time learning changes: each baseline frozen and learning
@@ -90,8 +90,11 @@ final() {
     xpgrl-no-pg=$O/xpgrl-no-pg vpg=$O/vpg hierarchical=$O/hierarchical mpgnet=$O/mpgnet \
     fixed-threshold=$O/fixed-threshold random=$O/random random-any=$O/random-any \
     --reference xpgrl --suite-seed 8 --out "$T/final-table"
-  # the baselines' untrained weights: the trained ones must stand above them
-  for B in vpg hierarchical mpgnet; do $X eval --agent $B --untrained $E --out $O/untrained-$B; done
+  # the baselines' untrained weights, 25 scenes per count (a check that the trained ones stand above them)
+  for B in vpg hierarchical mpgnet; do
+    $X eval --agent $B --untrained --objects 5,10,15,20 --scenes 25 --suite-seed 8 --sensing realistic --workers 2 \
+      --out $O/untrained-$B
+  done
 }
 
 case ${1:-all} in
