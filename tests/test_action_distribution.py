@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -80,10 +83,16 @@ def test_the_policy_class_follows_the_network_config_and_old_configs_stay_gaussi
     assert float(beta.action_net.bias.detach().abs().max()) == 0.0  # SB3's orthogonal init: zero biases, gain 0.01
 
 
-def test_shipped_checkpoints_load_as_the_clipped_gaussian_they_were_trained_with():
-    for name in ("xpgrl", "xpgrl-no-nbv"):
+def test_shipped_checkpoints_load_with_the_head_and_input_they_were_trained_with():
+    # The retrained `xpgrl` has the Beta head and the motions-left plane; `xpgrl-no-nbv` is still the old clipped
+    # Gaussian without it (its config predates both keys).
+    expected = {"xpgrl": ("BetaPolicy", True), "xpgrl-no-nbv": ("ActorCriticPolicy", False)}
+    for name, (policy_class, motions_left) in expected.items():
+        network = json.loads(Path(f"agents/checkpoints/{name}/config.json").read_text())["network"]
+        assert network.get("action_dist", "gaussian") == ("beta" if policy_class == "BetaPolicy" else "gaussian")
         policy = load_checkpoint(f"agents/checkpoints/{name}", name).model.policy
-        assert type(policy).__name__ == "ActorCriticPolicy" and not policy.pi_features_extractor.motions_left_input
+        assert type(policy).__name__ == policy_class
+        assert policy.pi_features_extractor.motions_left_input is motions_left
 
 
 class _Toy(gym.Env):
