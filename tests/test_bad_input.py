@@ -185,14 +185,15 @@ def edited_copy(source: Path, folder: Path, old: str, new: str) -> Path:
 
 
 NET_ARCH = '"pi": [\n        64,'
-OBS_SHAPE = '"shape": [\n      2,\n      120,'
+CHANNELS = 3  # the shipped xpgrl's observation: ODM, target mask and the motions-left plane
+OBS_SHAPE = f'"shape": [\n      {CHANNELS},\n      120,'
 PPO_CASES = {
     "net_arch width": (NET_ARCH, '"pi": [\n        1000000000000,',
                        "network.net_arch.pi[0] must be a whole number between 1 and 4,096"),
     "net_arch of floats": (NET_ARCH, '"pi": [\n        64.5,', "network.net_arch.pi[0] must be a whole number"),
-    "observation side": (OBS_SHAPE, '"shape": [\n      2,\n      1000000000000,',
+    "observation side": (OBS_SHAPE, f'"shape": [\n      {CHANNELS},\n      1000000000000,',
                          "observation.shape[1] must be a whole number between 1 and 1,920"),
-    "image too small": (OBS_SHAPE, '"shape": [\n      2,\n      12,', "sides of at least 36 for PaperCNN"),
+    "image too small": (OBS_SHAPE, f'"shape": [\n      {CHANNELS},\n      12,', "sides of at least 36 for PaperCNN"),
     "many parameters": ('[\n        64,\n        64\n      ]', '[\n        4096,\n        4096\n      ]',
                         "parameters, more than 67,108,864"),
     "num_timesteps 1e400": ('"num_timesteps": 10048', '"num_timesteps": 1e400',
