@@ -260,8 +260,8 @@ def test_exploration_draws_the_branch_and_acts_at_its_best_cell():
     assert branches == {0, 1}
 
 
-def test_learning_on_a_second_thread_gives_the_same_run_twice(tmp_path):
-    """The Q-learning step overlaps the next motion (as in VPG's code); the weights and replay do not depend on timing."""
+def test_learning_beside_the_motions_gives_the_same_run_twice(tmp_path):
+    """The Q-learning step overlaps the next motion (as in VPG's code, in a child process); the weights and replay do not depend on timing."""
     runs = [train_offpolicy("vpg", 5, 3, tmp_path / f"run{k}", checkpoint_every=100, **TINY) for k in (0, 1)]
     first, second = (safetensors.torch.load_file(r.final / "weights.safetensors") for r in runs)
     assert first.keys() == second.keys() and all(first[k].equal(second[k]) for k in first)

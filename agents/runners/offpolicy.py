@@ -6,12 +6,12 @@ of its networks (`QMapAgent.samples`), and each network takes one Q-learning ste
 plus surprise-prioritised replayed ones (`agents.common.qlearning.Learner`).
 
 As in VPG's released code (main.py runs the motion in one thread while the other trains on the
-transition before it), the Q-learning step on transition t-1 runs on a second thread while motion t is
-executed: decision t sees the weights after transition t-2. Every step is joined before the motion's own
-replay rows are made and before the next decision,
-and the learner draws its replay from its own generator, so a run is the same on any machine and for any
-thread timing; the two cores of the target machine then work at once (torch and the simulator release the
-interpreter in their heavy calls).
+transition before it), the Q-learning step on transition t-1 runs while motion t is executed: decision t
+sees the weights after transition t-2. The step runs in a child process (`agents.runners.learner_process`:
+on a thread it would share the interpreter lock with the simulator and the camera), so the two cores of
+the target machine work at once. Every step is joined before the motion's own replay rows are made and
+before the next decision, and the learner draws its replay from its own generator, so a run is the same
+on any machine and for any timing.
 
 The run folder is the PPO path's (`agents.runners.run_folder`): `config.json`, `command.txt`,
 `provenance.json`, `logs/from_XXXXXX/` (CSV and TensorBoard, SB3's logger), `checkpoints/step_XXXXXX/`
@@ -38,7 +38,6 @@ import json
 import time
 from collections import deque
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,6 +50,7 @@ from agents.common.checkpoint import OPTIMIZER
 from agents.common.intervals import wilson_interval
 from agents.common.module_checkpoint import REPLAY, TRAINER, load_training_state, save_modules
 from agents.common.replay import EpsilonSchedule, ReplayBuffer
+from agents.runners.learner_process import LearnerProcess, restore
 from agents.runners.run_folder import (
     DEFAULT_OBJECTS,
     SESSION_SETTINGS,
@@ -174,7 +174,7 @@ class _Session:
                     learner.buffer = ReplayBuffer.from_tensors(replay[name], learner.buffer.power)
         for net in self.agent.networks.values():
             net.train()
-        # Exploration (this thread) and replay sampling (the learning thread) each draw from their own generator.
+        # Exploration (this process) and replay sampling (the learner process) each draw from their own generator.
         self.rng = np.random.default_rng([config.seed, self.resumed_from])
         self.replay_rng = np.random.default_rng([config.seed, self.resumed_from, 1])
         self.successes: deque[bool] = deque(maxlen=100)
@@ -182,8 +182,8 @@ class _Session:
         """Learning statistics joined since the last log row."""
         self.pending: dict[str, list[dict[str, Any]]] | None = None
         """Replay rows of the last transition, not learned from yet."""
-        self.learning: Future | None = None
-        self.learner_thread: ThreadPoolExecutor | None = None
+        self.learner: LearnerProcess | None = None
+        """The learners' child process while `run` runs (it holds their optimizer state and replay)."""
 
     # The loop.
     def run(self, steps: int, checkpoint_every: int, progress: bool) -> TrainResult:
@@ -199,6 +199,7 @@ class _Session:
         torch.set_num_threads(1)  # the env and the small nets share a busy 2-core machine; repeatable too
         from envs.scene_cache import default_cache_folder
 
+        self.learner = LearnerProcess(self.learners, self.replay_rng)  # forked before the env exists
         # The PPO agents' scenes, from the shared cache: each pile is built once per retraining, not per episode.
         cache = default_cache_folder() if self.config.scene_pool is not None else None
         env = self.agent.wrap(MechanicalSearchEnv(num_objects=self.config.num_objects, suite_seed=self.config.suite_seed,
@@ -206,7 +207,6 @@ class _Session:
                                                   **_env_options(self.config.env_options)))
         self.logger = configure(str(log_folder(self.out_dir, step)), ["csv", "tensorboard"])
         bar = _ProgressBar(steps, step) if progress else None
-        self.learner_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="xpgrl-learner")
         try:
             if step == 0 and self.validation.scenes:
                 self.validate(0, self.validation.scenes_at(0, steps))
@@ -227,7 +227,8 @@ class _Session:
             self.save()
             final = self.save(final=True)
         finally:
-            self.learner_thread.shutdown(wait=True)
+            self.learner.close()
+            self.learner = None
             torch.set_num_threads(threads)
             if bar is not None:
                 bar.close()
@@ -275,36 +276,24 @@ class _Session:
 
     # Learning, one transition behind the motions (module docstring).
     def start_learning(self) -> None:
-        """Start the Q-learning steps on the pending transition's rows on the learning thread (after the last)."""
+        """Start the Q-learning steps on the pending transition's rows in the learner process (after the last)."""
         if self.pending is None:
             return
         self.join_learning()
         rows, self.pending = self.pending, None
-        assert self.learner_thread is not None
-        self.learning = self.learner_thread.submit(self._learn, rows)
+        assert self.learner is not None
+        self.learner.submit(rows)
 
     def join_learning(self) -> None:
-        """Wait for the learning thread's step, and keep its statistics for the log."""
-        if self.learning is not None:
-            learning, self.learning = self.learning, None
-            for key, values in learning.result().items():
+        """Wait for the learner process's step, and keep its statistics for the log."""
+        if self.learner is not None and self.learner.busy:
+            for key, values in self.learner.result().items():
                 self.totals.setdefault(key, []).extend(values)
 
     def flush_learning(self) -> None:
         """Learn from every transition played so far (before a validation or a checkpoint)."""
         self.start_learning()
         self.join_learning()
-
-    def _learn(self, rows: dict[str, list[dict[str, Any]]]) -> dict[str, list[float]]:
-        """One transition's rows into each network's replay and one Q-learning step each (the learning thread)."""
-        totals: dict[str, list[float]] = {}
-        for name, learner_rows in rows.items():
-            learner = self.learners[name]
-            new = [learner.buffer.add(**row) for row in learner_rows]
-            for key, value in learner.learn(new, self.replay_rng).items():
-                totals.setdefault(f"train/{name}_{key}", []).append(value)
-            totals.setdefault(f"train/{name}_reward", []).append(float(learner_rows[0]["reward"]))
-        return totals
 
     # Validation.
     def validate(self, step: int, scenes: int) -> None:
@@ -342,6 +331,9 @@ class _Session:
     def save(self, final: bool = False) -> Path:
         """A periodic checkpoint with everything needed to resume, or final/ with the networks only."""
         self.flush_learning()
+        if self.learner is not None:  # the optimizers' state and the replay are the child's
+            for name, (optimizer_state, replay) in self.learner.state().items():
+                restore(self.learners[name], optimizer_state, replay)
         step = int(self.counters["step"])
         wall = float(self.counters.get("previous_wall_time_s", 0.0)) + time.perf_counter() - self.start
         record = with_sessions({"command": self.command, "agent": self.config.agent, "seed": self.config.seed,
