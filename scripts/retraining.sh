@@ -2,10 +2,14 @@
 # The one retraining of every learned agent under `realistic` sensing, and the measurements and final figures
 # that follow it: the commands the retraining of issues 24, 25 and 28 ran, in order, one long job at a time.
 # Every `xpgrl train`, `eval`, `tune` and `analyse ppo-curve` resumes, so running a stage again continues where
-# it stopped. Run it from a checkout pinned at the retraining commit:
+# it stopped (on the same machine: run folders do not move with a session). Run it from a checkout pinned at
+# the retraining commit:
 #
-#   bash scripts/retraining.sh all        # or one stage: stage1 | stage2 | measure | final
+#   bash scripts/retraining.sh all        # or one stage: stage1 | stage2 | baselines | measure | final
 #
+# The PPO agents train at e976cc9. The baselines train at d2b15b4, which differs from e976cc9 only in running
+# their learning step in a child process (bit-identical runs, docs/baselines.md). `measure` and `final`
+# evaluate the shipped checkpoints (agents/checkpoints/NAME), so they need no run folder of an earlier session.
 # RUNS (default runs/retrain) holds everything; nothing is shipped by the script.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,8 +30,10 @@ stage1() {
   variant squashed-ml --motions-left --action-dist squashed
 }
 
-# The variant kept: the highest mean efficiency at the motion limit on validation suite 1 (ties: success).
+# The variant kept: the highest mean efficiency at the motion limit on validation suite 1 (ties: success),
+# or, once stage 1's records are gone, the one the shipped xpgrl was trained as.
 chosen() { python3 scripts/retraining_choice.py "$T"; }
+C=agents/checkpoints
 flags() {
   local kept; kept=$(chosen)
   case $kept in
@@ -41,7 +47,7 @@ tuned() {  # fixed-threshold's constants grid-searched under `realistic` (the fi
   python3 -c "import pandas as pd; r = pd.read_csv('$T/threshold-grid/grid.csv').iloc[0]; print(r.tau1, r.tau2)"
 }
 
-# Stage 2 (issues 25, 28): seeds 1 and 2 and both ablations with the kept flags, then the three baselines.
+# Stage 2 (issues 25, 28): seeds 1 and 2 and both ablations with the kept flags; then the three baselines.
 stage2() {
   local flags_kept; flags_kept=$(flags)
   for seed in 1 2; do
@@ -50,6 +56,8 @@ stage2() {
   done
   $X train --agent xpgrl-no-nbv --seed 0 --out "$T/xpgrl-no-nbv" --sensing realistic $flags_kept
   $X train --agent xpgrl-no-pg --seed 0 --out "$T/xpgrl-no-pg" --sensing realistic $flags_kept
+}
+baselines() {
   for agent in vpg hierarchical mpgnet; do $X train --agent $agent --seed 0 --out "$T/$agent" --sensing realistic; done
 }
 
@@ -68,21 +76,25 @@ measure() {
   # what test-time learning changes: each baseline frozen and learning
   for B in vpg hierarchical mpgnet; do
     for MODE in frozen no-frozen; do
-      $X eval --agent $B --checkpoint "$T/$B/final" $VALIDATION --$MODE --out "$T/ttl/$MODE/$B"
+      $X eval --agent $B --checkpoint "$C/$B" $VALIDATION --$MODE --out "$T/ttl/$MODE/$B"
     done
   done
-  # the shipped xpgrl run's learning curve, every checkpoint with its threshold diagnostics
-  $X analyse ppo-curve "$T/xpgrl-seed0-$(chosen)" --scenes 10 --workers 2
+  # a learning curve of xpgrl, every checkpoint with its threshold diagnostics: of the first seed whose run
+  # folder is on this machine (seed 0's was lost with stage 1's machine)
+  local run
+  for run in "$T/xpgrl-seed0-$(chosen)" "$T/xpgrl-seed1" "$T/xpgrl-seed2"; do
+    if [ -d "$run/checkpoints" ] || [ "$X" = echo ]; then $X analyse ppo-curve "$run" --scenes 10 --workers 2; break; fi
+  done
 }
 
 # Final figures: every agent on suite seed 8, 100 scenes per count, then the table paired against xpgrl.
 final() {
   local E="--objects 5,10,15,20 --scenes 100 --suite-seed 8 --sensing realistic --workers 2" O=$T/test8
   local tau1 tau2; read -r tau1 tau2 < <(tuned)
-  $X eval --agent xpgrl --checkpoint "$T/xpgrl-seed0-$(chosen)/final" $E --out $O/xpgrl-seed0
-  for seed in 1 2; do $X eval --agent xpgrl --checkpoint "$T/xpgrl-seed$seed/final" $E --out $O/xpgrl-seed$seed; done
+  $X eval --agent xpgrl --checkpoint "$C/xpgrl" $E --out $O/xpgrl-seed0
+  for seed in 1 2; do $X eval --agent xpgrl --checkpoint "$C/xpgrl-seed$seed" $E --out $O/xpgrl-seed$seed; done
   for A in xpgrl-no-nbv xpgrl-no-pg vpg hierarchical mpgnet; do
-    $X eval --agent $A --checkpoint "$T/$A/final" $E --out $O/$A
+    $X eval --agent $A --checkpoint "$C/$A" $E --out $O/$A
   done
   $X eval --agent fixed-threshold --tau1 "$tau1" --tau2 "$tau2" $E --out $O/fixed-threshold
   for A in random random-any; do $X eval --agent $A $E --out $O/$A; done
@@ -100,8 +112,9 @@ final() {
 case ${1:-all} in
   stage1) stage1 ;;
   stage2) stage2 ;;
+  baselines) baselines ;;
   measure) measure ;;
   final) final ;;
-  all) stage1; stage2; measure; final ;;
-  *) echo "usage: bash scripts/retraining.sh [all|stage1|stage2|measure|final]" >&2; exit 2 ;;
+  all) stage1; stage2; baselines; measure; final ;;
+  *) echo "usage: bash scripts/retraining.sh [all|stage1|stage2|baselines|measure|final]" >&2; exit 2 ;;
 esac

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import subprocess
@@ -10,6 +11,7 @@ from pathlib import Path
 import typer
 from typer._click.exceptions import ClickException
 
+from agents.registry import SHIPPED_CHECKPOINTS
 from agents.runners.records import EPISODE_COLUMNS, append_rows
 from xpgrl_cli.app import app
 
@@ -64,3 +66,17 @@ def test_every_planned_command_parses_and_stage_two_takes_the_kept_flags(tmp_pat
     fixed = [c for c in commands if c[:3] == ["eval", "--agent", "fixed-threshold"]]
     assert fixed and all(c[c.index("--tau1") + 1] == "0.3" and c[c.index("--tau2") + 1] == "0.2" for c in fixed)
     assert not any("--suite-seed" in c and c[c.index("--suite-seed") + 1] not in ("1", "8") for c in commands)
+
+
+def test_without_stage_one_records_the_kept_variant_is_the_shipped_xpgrls(tmp_path):
+    (tmp_path / "threshold-grid").mkdir()
+    (tmp_path / "threshold-grid/grid.csv").write_text("tau1,tau2,mean_efficiency_at_limit\n0.3,0.2,20\n")
+    commands = planned_commands(tmp_path)  # a machine that did not run stage 1: its records are not there
+    seeds = [c for c in commands if c[:3] == ["train", "--agent", "xpgrl"] and "--seed" in c and c[c.index("--seed") + 1] != "0"]
+    shipped = json.loads((SHIPPED_CHECKPOINTS / "xpgrl" / "provenance.json").read_text())["command"]
+    assert len(seeds) == 2 and all(c[c.index("--action-dist") + 1] in shipped for c in seeds)
+    assert all(("--no-motions-left" in c) == ("--no-motions-left" in shipped) for c in seeds)
+    # measure and final read the shipped checkpoints, not run folders of an earlier machine
+    later = [c for c in commands if c[0] == "eval" and (c[c.index("--suite-seed") + 1] == "8" or "--no-frozen" in c)]
+    evaluated = [c[c.index("--checkpoint") + 1] for c in later if "--checkpoint" in c]
+    assert evaluated and all(Path(path).parts[:2] == ("agents", "checkpoints") for path in evaluated)
