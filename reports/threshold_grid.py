@@ -21,6 +21,11 @@ def setting_folder(out: Path, tau1: float, tau2: float) -> Path:
     return out / f"tau1={tau1:g}_tau2={tau2:g}"
 
 
+def ranking_key(per_count: pd.DataFrame) -> tuple[float, float]:
+    """The rule's key for one setting's per-count metrics: mean efficiency at the limit, then mean success."""
+    return float(per_count.efficiency_at_limit.mean()), float(per_count.success_rate.mean())
+
+
 def grid_table(settings: dict[tuple[float, float], pd.DataFrame]) -> pd.DataFrame:
     """Per (tau1, tau2): per-count efficiency at the limit and success, their means, ranked best first."""
     rows = []
@@ -30,9 +35,9 @@ def grid_table(settings: dict[tuple[float, float], pd.DataFrame]) -> pd.DataFram
         for r in per_count.itertuples():
             row[f"success_{r.objects}"] = r.success_rate
             row[f"eff_limit_{r.objects}"] = r.efficiency_at_limit
-        row["mean_success"] = float(per_count.success_rate.mean())
+        efficiency_at_limit, row["mean_success"] = ranking_key(per_count)
         row["mean_efficiency"] = float(per_count.efficiency.mean())
-        row["mean_efficiency_at_limit"] = float(per_count.efficiency_at_limit.mean())
+        row["mean_efficiency_at_limit"] = efficiency_at_limit
         rows.append(row)
     table = pd.DataFrame(rows)
     return table.sort_values(["mean_efficiency_at_limit", "mean_success"], ascending=False, kind="stable").reset_index(drop=True)

@@ -14,6 +14,7 @@ from pathlib import Path
 from agents.registry import SHIPPED_CHECKPOINTS
 from agents.runners.records import load_episodes
 from reports.metrics import metrics
+from reports.threshold_grid import ranking_key
 
 
 def shipped_variant() -> str:
@@ -27,8 +28,7 @@ def main(folder: Path) -> str:
     rows = []
     for records in sorted(folder.glob("val-xpgrl-seed0-*")):
         per_count = metrics(load_episodes(records / "episodes.csv"), by=("objects",))
-        rows.append((float(per_count.efficiency_at_limit.mean()), float(per_count.success_rate.mean()),
-                     records.name.removeprefix("val-xpgrl-seed0-"), per_count))
+        rows.append((*ranking_key(per_count), records.name.removeprefix("val-xpgrl-seed0-"), per_count))
     if not rows:
         kept = shipped_variant()
         print(f"no val-xpgrl-seed0-* records in {folder}: the shipped xpgrl's variant, {kept}", file=sys.stderr)
