@@ -6,6 +6,7 @@
 # the retraining commit:
 #
 #   bash scripts/retraining.sh all        # or one stage: stage1 | stage2 | baselines | measure | final
+#                                         # measure's parts alone: grid | floor | ttl | curve
 #
 # The PPO agents train at e976cc9. The baselines train at d2b15b4, which differs from e976cc9 only in running
 # their learning step in a child process (bit-identical runs, docs/baselines.md). `measure` and `final`
@@ -43,8 +44,14 @@ flags() {
     *) echo "retraining: no flags for variant '$kept'" >&2; return 1 ;;
   esac
 }
-tuned() {  # fixed-threshold's constants grid-searched under `realistic` (the first row of grid.csv)
-  python3 -c "import pandas as pd; r = pd.read_csv('$T/threshold-grid/grid.csv').iloc[0]; print(r.tau1, r.tau2)"
+# fixed-threshold's constants grid-searched under `realistic`: the first row of the grid's grid.csv, from this
+# machine's run or, on a machine without it, the copy shipped with the grid's results page (GRID)
+GRID=${GRID:-docs/results/threshold-grid/grid.csv}
+tuned() {
+  local grid=$T/threshold-grid/grid.csv
+  [ -f "$grid" ] || grid=$GRID
+  [ -f "$grid" ] || { echo "retraining: no threshold grid ($T/threshold-grid/grid.csv or $GRID): run the grid stage first" >&2; return 1; }
+  python3 -c "import pandas as pd; r = pd.read_csv('$grid').iloc[0]; print(r.tau1, r.tau2)"
 }
 
 # Stage 2 (issues 25, 28): seeds 1 and 2 and both ablations with the kept flags; then the three baselines.
@@ -61,36 +68,44 @@ baselines() {
   for agent in vpg hierarchical mpgnet; do $X train --agent $agent --seed 0 --out "$T/$agent" --sensing realistic; done
 }
 
-# Measurements on validation suite 1 (issues 24, 25, 28).
-measure() {
-  # fixed-threshold's constants again under `realistic`
+# Measurements on validation suite 1 (issues 24, 25, 28), in four parts that can run in separate sessions.
+# fixed-threshold's constants again under `realistic`
+grid() {
   $X tune thresholds --tau1 0.05,0.15,0.3,0.5,0.7 --tau2 0.05,0.2,0.4 $VALIDATION --out "$T/threshold-grid"
-  local tau1 tau2; read -r tau1 tau2 < <(tuned)
-  # the floor picture (random against fixed-threshold), 100 scenes per count under both presets, and the scorer's in-episode AUROC and ECE
+}
+# the floor picture (random against fixed-threshold), 100 scenes per count under both presets, and the scorer's
+# in-episode AUROC and ECE
+floor() {
+  local pair tau1 tau2; pair=$(tuned); read -r tau1 tau2 <<< "$pair"
   for S in realistic ideal; do
     local floor="--objects 5,10,15,20 --scenes 100 --suite-seed 1 --sensing $S --workers 2"
     $X eval --agent fixed-threshold --tau1 "$tau1" --tau2 "$tau2" $floor --out "$T/floor/$S/fixed-threshold"
     $X eval --agent random $floor --out "$T/floor/$S/random"
     $X grasp-model judge --records "$T/floor/$S/fixed-threshold" --out "$T/judge/$S"
   done
-  # what test-time learning changes: each baseline frozen and learning
+}
+# what test-time learning changes: each baseline frozen and learning
+ttl() {
   for B in vpg hierarchical mpgnet; do
     for MODE in frozen no-frozen; do
       $X eval --agent $B --checkpoint "$C/$B" $VALIDATION --$MODE --out "$T/ttl/$MODE/$B"
     done
   done
-  # a learning curve of xpgrl, every checkpoint with its threshold diagnostics: of the first seed whose run
-  # folder is on this machine (seed 0's was lost with stage 1's machine)
+}
+# a learning curve of xpgrl, every checkpoint with its threshold diagnostics: of the first seed whose run
+# folder is on this machine (seed 0's was lost with stage 1's machine)
+curve() {
   local run
   for run in "$T/xpgrl-seed0-$(chosen)" "$T/xpgrl-seed1" "$T/xpgrl-seed2"; do
     if [ -d "$run/checkpoints" ] || [ "$X" = echo ]; then $X analyse ppo-curve "$run" --scenes 10 --workers 2; break; fi
   done
 }
+measure() { grid; floor; ttl; curve; }
 
 # Final figures: every agent on suite seed 8, 100 scenes per count, then the table paired against xpgrl.
 final() {
   local E="--objects 5,10,15,20 --scenes 100 --suite-seed 8 --sensing realistic --workers 2" O=$T/test8
-  local tau1 tau2; read -r tau1 tau2 < <(tuned)
+  local pair tau1 tau2; pair=$(tuned); read -r tau1 tau2 <<< "$pair"
   $X eval --agent xpgrl --checkpoint "$C/xpgrl" $E --out $O/xpgrl-seed0
   for seed in 1 2; do $X eval --agent xpgrl --checkpoint "$C/xpgrl-seed$seed" $E --out $O/xpgrl-seed$seed; done
   for A in xpgrl-no-nbv xpgrl-no-pg vpg hierarchical mpgnet; do
@@ -114,7 +129,11 @@ case ${1:-all} in
   stage2) stage2 ;;
   baselines) baselines ;;
   measure) measure ;;
+  grid) grid ;;
+  floor) floor ;;
+  ttl) ttl ;;
+  curve) curve ;;
   final) final ;;
   all) stage1; stage2; baselines; measure; final ;;
-  *) echo "usage: bash scripts/retraining.sh [all|stage1|stage2|baselines|measure|final]" >&2; exit 2 ;;
+  *) echo "usage: bash scripts/retraining.sh [all|stage1|stage2|baselines|measure|grid|floor|ttl|curve|final]" >&2; exit 2 ;;
 esac

@@ -80,3 +80,23 @@ def test_without_stage_one_records_the_kept_variant_is_the_shipped_xpgrls(tmp_pa
     later = [c for c in commands if c[0] == "eval" and (c[c.index("--suite-seed") + 1] == "8" or "--no-frozen" in c)]
     evaluated = [c[c.index("--checkpoint") + 1] for c in later if "--checkpoint" in c]
     assert evaluated and all(Path(path).parts[:2] == ("agents", "checkpoints") for path in evaluated)
+
+
+def _stage(stage: str, runs: Path, grid: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", str(ROOT / "scripts/retraining.sh"), stage], capture_output=True, text=True,
+                          env={**os.environ, "XPGRL": "echo", "RUNS": str(runs), "GRID": str(grid)})
+
+
+def test_the_constants_come_from_the_shipped_grid_on_a_machine_without_the_grid_run(tmp_path):
+    runs, shipped = tmp_path / "runs", tmp_path / "grid.csv"
+    refused = _stage("floor", runs, shipped)  # neither this machine's grid nor a shipped one: no guessed constants
+    assert refused.returncode != 0 and "run the grid stage first" in refused.stderr and refused.stdout == ""
+    shipped.write_text("tau1,tau2,mean_efficiency_at_limit\n0.5,0.4,18\n0.3,0.2,17\n")
+    fixed = [shlex.split(line) for line in _stage("final", runs, shipped).stdout.splitlines()
+             if line.startswith("eval --agent fixed-threshold")]
+    assert len(fixed) == 1 and fixed[0][fixed[0].index("--tau1") + 1] == "0.5" and fixed[0][fixed[0].index("--tau2") + 1] == "0.4"
+    (runs / "threshold-grid").mkdir(parents=True)  # this machine's own grid comes first
+    (runs / "threshold-grid/grid.csv").write_text("tau1,tau2,mean_efficiency_at_limit\n0.05,0.2,19\n")
+    floor = [shlex.split(line) for line in _stage("floor", runs, shipped).stdout.splitlines()
+             if line.startswith("eval --agent fixed-threshold")]
+    assert len(floor) == 2 and all(c[c.index("--tau1") + 1] == "0.05" for c in floor)
