@@ -17,7 +17,7 @@ from agents.common.module_checkpoint import REPLAY, TRAINER, load_modules
 from agents.pixelwise.mpgnet import CONFIDENT_GRASP, FREE_RING, GRASP_STAGE_STEPS, MPGNetAgent, heuristic
 from agents.pixelwise.networks import build_network
 from agents.pixelwise.vpg import TargetOrientedVPGAgent
-from agents.registry import AGENTS, DECISION_FIELDS, SHIPPED_CHECKPOINTS, agent_class, has_shipped_checkpoint
+from agents.registry import AGENTS, DECISION_FIELDS, INTERACTION_BUDGET, SHIPPED_CHECKPOINTS, agent_class, has_shipped_checkpoint
 from agents.runners.offpolicy import Validation, train_offpolicy
 from xpgrl_cli.app import main
 
@@ -186,12 +186,15 @@ def test_eval_plays_two_scenes_with_the_shipped_weights_and_records_the_decision
 
 
 def test_shipped_checkpoints_are_the_documented_training_runs():
-    # README "Training budget": MPGNet for 1,800 steps; VPG, whose curve still rose, resumed to 4,200 (its last
-    # session started at 3,000) at a later commit with the same pixel-wise code. HPL's was removed (issue 25).
+    # docs/baselines.md "One interaction budget": VPG is the retraining's, the full budget in one session at
+    # d2b15b4 under `realistic`, with its plateau verdict; MPGNet is still the old 1,800-step run (HPL's was removed).
     provenance = {name: json.loads((SHIPPED_CHECKPOINTS / name / "provenance.json").read_text())
                   for name in SHIPPED_BASELINES}
-    assert {name: p["steps"] for name, p in provenance.items()} == {"vpg": 4200, "mpgnet": 1800}
-    assert provenance["vpg"]["resumed_from"] == 3000 and {p["trainer"] for p in provenance.values()} == {"offpolicy"}
+    assert {name: p["steps"] for name, p in provenance.items()} == {"vpg": INTERACTION_BUDGET, "mpgnet": 1800}
+    assert {p["trainer"] for p in provenance.values()} == {"offpolicy"}
+    vpg = provenance["vpg"]
+    assert vpg["resumed_from"] == 0 and vpg["commit"].startswith("d2b15b4") and "--sensing realistic" in vpg["command"]
+    assert "verdict" in json.loads((SHIPPED_CHECKPOINTS / "vpg" / "plateau.json").read_text())
     for name in SHIPPED_BASELINES:
         files = [p for p in (SHIPPED_CHECKPOINTS / name).iterdir() if p.suffix in (".json", ".safetensors")]
         assert sum(p.stat().st_size for p in files) <= 10 * 2**20
