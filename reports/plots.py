@@ -132,6 +132,28 @@ def threshold_figure(steps: pd.DataFrame, episodes: pd.DataFrame) -> Figure:
     return figure
 
 
+def grid_figure(table: pd.DataFrame) -> Figure:
+    """A threshold grid's mean efficiency at the motion limit over (tau1, tau2), each cell labelled, the winner
+    (the table's first row) framed."""
+    wide = table.pivot(index="tau2", columns="tau1", values="mean_efficiency_at_limit").sort_index(ascending=False)
+    figure, axes = plt.subplots(figsize=(1.1 * len(wide.columns) + 2.5, 0.8 * len(wide.index) + 1.5))
+    image = axes.imshow(wide.to_numpy(), cmap="viridis", aspect="auto")
+    axes.set_xticks(range(len(wide.columns)), [f"{v:g}" for v in wide.columns])
+    axes.set_yticks(range(len(wide.index)), [f"{v:g}" for v in wide.index])
+    axes.set_xlabel("tau1 (target grasp)")
+    axes.set_ylabel("tau2 (occluder removal)")
+    middle = np.nanmean(wide.to_numpy())
+    for (row, column), value in np.ndenumerate(wide.to_numpy()):
+        if not np.isnan(value):
+            axes.text(column, row, f"{value:.1f}", ha="center", va="center", color="black" if value > middle else "white")
+    best = table.iloc[0]
+    row, column = list(wide.index).index(best.tau2), list(wide.columns).index(best.tau1)
+    axes.add_patch(plt.Rectangle((column - 0.5, row - 0.5), 1, 1, fill=False, edgecolor="#d62728", linewidth=2.5))
+    figure.colorbar(image, ax=axes, label="mean efficiency at the motion limit")
+    axes.set_title("fixed-threshold grid (winner framed)")
+    return figure
+
+
 def _stacked(frame: pd.DataFrame, column: str, categories: tuple[str, ...], ylabel: str) -> Figure:
     methods = list(dict.fromkeys(frame.method))
     columns = min(4, max(1, len(methods)))

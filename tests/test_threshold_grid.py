@@ -69,3 +69,59 @@ def test_the_grid_plays_the_package_default_scorer_unless_told(tmp_path, monkeyp
     assert played == [("fixed-threshold", {"tau1": 0.3, "tau2": 0.5, "scorer": "analytic"})]
     _, help_text, _ = invoke(["tune", "thresholds", "--help"])
     assert "package default, learned" in " ".join(help_text.split())
+
+
+def _grid_folder(tmp_path, settings: dict[tuple[float, float], tuple[list[bool], list[int]]]):
+    """A searched grid on disk: one records folder per setting, 2 object counts of the same scenes."""
+    from agents.runners.records import EPISODE_COLUMNS, append_rows
+    from reports.threshold_grid import setting_folder
+
+    grid = tmp_path / "grid"
+    for (tau1, tau2), (successes, motions) in settings.items():
+        rows = [dict.fromkeys(EPISODE_COLUMNS, "") | {
+            "agent": "fixed-threshold", "objects": objects, "scene": i, "suite_seed": 1, "success": s, "motions": m,
+            "reason": "success" if s else "motion_limit", "commit": "abc1234", "config_hash": "f00", "sensing": "realistic",
+            "wall_time_s": 1.0, "grasps": 1, "removals": 0, "pushes": 0, "camera_moves": 0, "infeasible": 0,
+            "target_visible_fraction": 0.5}
+            for objects in (5, 10) for i, (s, m) in enumerate(zip(successes, motions))]
+        folder = setting_folder(grid, tau1, tau2)
+        folder.mkdir(parents=True)
+        append_rows(folder / "episodes.csv", rows, EPISODE_COLUMNS)
+    return grid
+
+
+def test_the_grid_page_ranks_every_setting_found_and_gives_the_winners_paired_margin(tmp_path):
+    import numpy as np
+
+    from reports.threshold_grid import discover_grid, winner_margins, write_grid
+
+    grid = _grid_folder(tmp_path, {(0.3, 0.5): ([True] * 4, [2] * 4),             # always wins in 2 motions
+                                   (0.3, 0.2): ([True] * 4, [2] * 4),             # the same scenes, the same way
+                                   (0.7, 0.5): ([False, True, True, True], [10, 2, 2, 2])})
+    (grid / "not-a-setting").mkdir()
+    settings = discover_grid(grid)
+    assert sorted(settings) == [(0.3, 0.2), (0.3, 0.5), (0.7, 0.5)]
+    table = write_grid(grid, settings, "xpgrl analyse threshold-grid grid")
+    assert (table.iloc[2].tau1, table.iloc[2].tau2) == (0.7, 0.5)
+    margins = winner_margins(settings, (float(table.iloc[0].tau1), float(table.iloc[0].tau2))).set_index(["tau1", "tau2"])
+    tie = margins.loc[(float(table.iloc[1].tau1), float(table.iloc[1].tau2))]
+    assert tie.margin == tie.margin_low == tie.margin_high == 0.0   # identical play: no spread
+    worse = margins.loc[(0.7, 0.5)]
+    assert np.isclose(worse.margin, 50.0 - 75.0 / 4.0) and worse.margin_low <= worse.margin <= worse.margin_high
+    assert worse.scenes == 8
+    page = (grid / "grid.md").read_text()
+    assert "`abc1234` (24 episodes)" in page and "`xpgrl analyse threshold-grid grid`" in page
+    assert "**sensing**: realistic" in page and "3 settings, 24 episodes (8 a setting)" in page
+    rows = [line for line in page.splitlines() if line.startswith("| 3 |")]
+    assert rows and "| 0.7 | 0.5 | 75 | 75 |" in rows[0] and "+31.25 [" in rows[0]
+    assert (grid / "grid.png").stat().st_size > 0 and (grid / "grid.csv").is_file()
+
+
+def test_the_threshold_grid_command_writes_the_page_and_refuses_a_folder_without_a_grid(tmp_path):
+    grid = _grid_folder(tmp_path, {(0.3, 0.5): ([True, False], [1, 10]), (0.5, 0.5): ([True, True], [3, 3])})
+    code, out, err = invoke(["analyse", "threshold-grid", grid, "--out", tmp_path / "page"])
+    assert code == 0, err
+    assert out.startswith("winner: tau1=0.5 tau2=0.5") and (tmp_path / "page" / "grid.md").is_file()
+    assert not (grid / "grid.md").exists()
+    code, _, err = invoke(["analyse", "threshold-grid", tmp_path / "page"])
+    assert code == 2 and "holds no grid setting" in err and len(err.strip().splitlines()) == 1

@@ -1,4 +1,4 @@
-"""`xpgrl analyse final-table|grasp-cost|grasp-recall|ppo-curve|scene-difficulty`: measurements made from records,
+"""`xpgrl analyse final-table|grasp-cost|grasp-recall|ppo-curve|scene-difficulty|threshold-grid`: measurements made from records,
 run folders or the simulator, each written where --out says."""
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from xpgrl_cli.bench_cmd import DEFAULT_COUNTS, parse_counts
 from xpgrl_cli.options import DEFAULT_SENSING, SensingOption, WorkersOption, checked_sensing, staged_output, writable_dir
 
 app = typer.Typer(no_args_is_help=True, help="Analyses: final tables, what a failed grasp costs, detector recall, "
-                                             "PPO learning curves, scene difficulty.")
+                                             "PPO learning curves, scene difficulty, threshold grids.")
 
 ObjectsOption = Annotated[str, typer.Option(help="Comma-separated object counts.")]
 
@@ -216,3 +216,32 @@ def scene_difficulty(
     from reports.scene_difficulty import scene_difficulty as measure
 
     measure(counts, scenes, suite_seed, echo=typer.echo)
+
+
+@app.command("threshold-grid")
+def threshold_grid(
+    grid: Annotated[Path, typer.Argument(help="An `xpgrl tune thresholds` folder (one tau1=X_tau2=Y records folder "
+                                              "per setting).", show_default=False)],
+    out: Annotated[Path | None, typer.Option(help="Where grid.csv, grid.md and grid.png go (default: GRID).",
+                                             show_default=False)] = None,
+) -> None:
+    """A searched threshold grid as a results page: every setting found under GRID ranked by the search's rule,
+    with the winner's paired margin over each (grid.csv, grid.md, grid.png). Plays nothing, so it reads a grid
+    searched at any commit."""
+    from agents.runners.records import RecordsError
+    from reports.report import command_line
+    from reports.threshold_grid import GridError, discover_grid, write_grid
+
+    try:
+        settings = discover_grid(grid)
+    except (GridError, RecordsError) as error:
+        raise typer.BadParameter(str(error)) from None
+    target = out or grid
+    writable_dir(target)
+    try:
+        table = write_grid(target, settings, command_line())
+    except GridError as error:
+        raise typer.BadParameter(str(error)) from None
+    best = table.iloc[0]
+    typer.echo(f"winner: tau1={best.tau1:g} tau2={best.tau2:g} (mean efficiency at the limit "
+               f"{best.mean_efficiency_at_limit:.2f}); page in {target / 'grid.md'}")

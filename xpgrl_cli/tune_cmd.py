@@ -58,7 +58,8 @@ def thresholds(
 
     Each setting is evaluated into its own folder under --out (a killed search resumes); the winner (the highest
     mean efficiency at the motion limit over the object counts, ties broken by mean success) is the first row of
-    grid.csv. Its thresholds are what `fixed-threshold` takes by default (`TUNED_THRESHOLDS`, per scorer).
+    grid.csv. grid.md and grid.png lay the grid out as a results page (`xpgrl analyse threshold-grid` rewrites
+    them from the folder). Its thresholds are what `fixed-threshold` takes by default (`TUNED_THRESHOLDS`, per scorer).
     """
     tau1s, tau2s = parse_thresholds(tau1, "--tau1"), parse_thresholds(tau2, "--tau2")
     counts = parse_counts(objects)
@@ -69,11 +70,13 @@ def thresholds(
     writable_dir(out)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from agents.runners.evaluation import EvaluationError
+    from reports.report import command_line
     from reports.threshold_grid import search
 
     try:
         table = search(tau1s, tau2s, counts, scenes, suite_seed, chosen, out, workers,
-                       on_setting=lambda t1, t2: typer.echo(f"tau1={t1:g} tau2={t2:g}"), sensing=sensing)
+                       on_setting=lambda t1, t2: typer.echo(f"tau1={t1:g} tau2={t2:g}"), sensing=sensing,
+                       command=command_line())
     except EvaluationError as error:
         raise typer.BadParameter(str(error)) from None
     typer.echo(table.round(2).to_string(index=False))
