@@ -82,6 +82,9 @@ floor() {
     $X eval --agent fixed-threshold --tau1 "$tau1" --tau2 "$tau2" $floor --out "$T/floor/$S/fixed-threshold"
     $X eval --agent random $floor --out "$T/floor/$S/random"
     $X grasp-model judge --records "$T/floor/$S/fixed-threshold" --out "$T/judge/$S"
+    # the room between them: fixed-threshold minus random, paired over scenes, per object count
+    $X analyse final-table fixed-threshold="$T/floor/$S/fixed-threshold" random="$T/floor/$S/random" \
+      --reference fixed-threshold --suite-seed 1 --out "$T/floor/$S/table"
   done
 }
 # what test-time learning changes: each baseline frozen and learning
