@@ -93,7 +93,11 @@ ttl() {
     for MODE in frozen no-frozen; do
       $X eval --agent $B --checkpoint "$C/$B" $VALIDATION --$MODE --out "$T/ttl/$MODE/$B"
     done
+    $X analyse final-table learning="$T/ttl/no-frozen/$B" frozen="$T/ttl/frozen/$B" --reference learning \
+      --suite-seed 1 --out "$T/ttl/table-$B"
   done
+  # the page: repeats on an unchanged scene and lift rates, frozen against learning (the report's baseline section)
+  $X report --results "$T/ttl/frozen" "$T/ttl/no-frozen" --out "$T/ttl/report"
 }
 # a learning curve of xpgrl, every checkpoint with its threshold diagnostics: of the first seed whose run
 # folder is on this machine (seed 0's was lost with stage 1's machine)
