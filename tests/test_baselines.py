@@ -177,24 +177,34 @@ def test_eval_plays_two_scenes_with_the_shipped_weights_and_records_the_decision
     episodes, steps = load_episodes(records / "episodes.csv"), load_steps(records / "steps.csv")
     assert len(episodes) == 2 and set(episodes.checkpoint) == {checkpoint_id(shipped)}
     assert len(steps) == episodes.motions.sum() and (steps.why != "").all() and (steps.pixel != "").all()
-    assert steps.angle.between(0, 360).all() and steps.q_grasp.notna().all() and steps.q_push.notna().all()
+    assert steps.angle.between(0, 360).all() and steps.q_push.notna().all()
     declared = AGENTS[name].decisions
-    assert steps.q_move.notna().all() == ("q_move" in declared)
+    if name == "hierarchical":  # the high level has no Q for an action the planner has no candidate for
+        assert steps.q_grasp[steps.action == "grasp"].notna().all() and steps.q_grasp.notna().any()
+        assert steps.q_move[steps.action == "remove"].notna().all()
+    else:
+        assert steps.q_grasp.notna().all()
+        assert steps.q_move.notna().all() == ("q_move" in declared)
     for column in set(DECISION_FIELDS) - set(declared):  # what the entry does not declare stays empty
         assert (steps[column].isna() | (steps[column].astype(str) == "")).all(), column
     assert set(steps.action) <= {"grasp", "push", "remove"}
 
 
 def test_shipped_checkpoints_are_the_documented_training_runs():
-    # docs/baselines.md "One interaction budget": VPG is the retraining's, the full budget in one session at
-    # d2b15b4 under `realistic`, with its plateau verdict; MPGNet is still the old 1,800-step run (HPL's was removed).
+    # docs/baselines.md "One interaction budget": VPG and HPL are the retraining's, the full budget at d2b15b4
+    # under `realistic`, each with its plateau verdict (VPG in one session, HPL resumed once); MPGNet is still the
+    # old 1,800-step run.
     provenance = {name: json.loads((SHIPPED_CHECKPOINTS / name / "provenance.json").read_text())
                   for name in SHIPPED_BASELINES}
-    assert {name: p["steps"] for name, p in provenance.items()} == {"vpg": INTERACTION_BUDGET, "mpgnet": 1800}
+    assert {name: p["steps"] for name, p in provenance.items()} == {
+        "vpg": INTERACTION_BUDGET, "hierarchical": INTERACTION_BUDGET, "mpgnet": 1800}
     assert {p["trainer"] for p in provenance.values()} == {"offpolicy"}
-    vpg = provenance["vpg"]
-    assert vpg["resumed_from"] == 0 and vpg["commit"].startswith("d2b15b4") and "--sensing realistic" in vpg["command"]
-    assert "verdict" in json.loads((SHIPPED_CHECKPOINTS / "vpg" / "plateau.json").read_text())
+    for name, resumed in (("vpg", 0), ("hierarchical", 1771)):
+        run = provenance[name]
+        assert run["resumed_from"] == resumed and run["commit"].startswith("d2b15b4")
+        assert "--sensing realistic" in run["command"]
+        assert "verdict" in json.loads((SHIPPED_CHECKPOINTS / name / "plateau.json").read_text())
+    assert [s["steps"] for s in provenance["hierarchical"]["sessions"]] == [1771, INTERACTION_BUDGET]
     for name in SHIPPED_BASELINES:
         files = [p for p in (SHIPPED_CHECKPOINTS / name).iterdir() if p.suffix in (".json", ".safetensors")]
         assert sum(p.stat().st_size for p in files) <= 10 * 2**20

@@ -178,13 +178,19 @@ def test_an_old_checkpoint_is_refused_in_one_line(tmp_path, capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1 and "branches=2" in err and "Traceback" not in err
 
 
-def test_no_checkpoint_is_shipped_and_the_commands_say_how_to_train_one(tmp_path, capsys):
+def test_the_shipped_checkpoint_is_todays_design_and_the_agent_is_ready(capsys):
+    """The retraining's HPL (d2b15b4) ships: one push branch, a three-way high level, grasps planned."""
+    from agents.registry import SHIPPED_CHECKPOINTS
+
     code, out, _ = _cli(["agents"], capsys)
     assert code == 0
     line = next(line for line in out.splitlines() if line.startswith("hierarchical"))
-    assert "needs checkpoint" in line and "xpgrl train --agent hierarchical" in out
-    code, _, err = _cli(["eval", "--agent", "hierarchical", "--out", str(tmp_path / "eval")], capsys)
-    assert code == 2 and "no checkpoint shipped for 'hierarchical'" in err and not (tmp_path / "eval").exists()
+    assert "needs checkpoint" not in line
+    config = json.loads((SHIPPED_CHECKPOINTS / "hierarchical" / "config.json").read_text())
+    assert config["networks"]["qmap"]["kwargs"]["branches"] == 1
+    assert config["networks"]["high_level"]["kwargs"]["primitives"] == len(ACTIONS)
+    assert config["settings"]["planned"] == ["grasp", "remove"]
+    assert HierarchicalAgent().checkpoint.config["agent"] == "hierarchical"  # loads by default, without pickle
 
 
 def test_a_short_run_trains_resumes_and_records_its_scorer(tmp_path):
