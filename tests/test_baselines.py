@@ -191,15 +191,16 @@ def test_eval_plays_two_scenes_with_the_shipped_weights_and_records_the_decision
 
 
 def test_shipped_checkpoints_are_the_documented_training_runs():
-    # docs/baselines.md "One interaction budget": VPG and HPL are the retraining's, the full budget at d2b15b4
-    # under `realistic`, each with its plateau verdict (VPG in one session, HPL resumed once); MPGNet is still the
-    # old 1,800-step run.
+    # docs/baselines.md "One interaction budget": VPG and HPL are the retraining's, at d2b15b4 under `realistic`,
+    # each with its plateau verdict: HPL the budget (resumed once), VPG trained on to 11,500 motions because its
+    # curve still rose at the budget; MPGNet is still the old 1,800-step run.
     provenance = {name: json.loads((SHIPPED_CHECKPOINTS / name / "provenance.json").read_text())
                   for name in SHIPPED_BASELINES}
     assert {name: p["steps"] for name, p in provenance.items()} == {
-        "vpg": INTERACTION_BUDGET, "hierarchical": INTERACTION_BUDGET, "mpgnet": 1800}
+        "vpg": 11500, "hierarchical": INTERACTION_BUDGET, "mpgnet": 1800}
     assert {p["trainer"] for p in provenance.values()} == {"offpolicy"}
-    for name, resumed in (("vpg", 0), ("hierarchical", 1771)):
+    assert [s["steps"] for s in provenance["vpg"]["sessions"]] == [INTERACTION_BUDGET, 11500]
+    for name, resumed in (("vpg", INTERACTION_BUDGET), ("hierarchical", 1771)):
         run = provenance[name]
         assert run["resumed_from"] == resumed and run["commit"].startswith("d2b15b4")
         assert "--sensing realistic" in run["command"]
