@@ -18,7 +18,8 @@ import pandas as pd
 
 from agents.runners.records import load_episodes
 from reports.compare import PAIR_KEY
-from reports.metrics import BOOTSTRAP_RESAMPLES, efficiency, metrics, motions_at_limit
+from reports.final_table import per_scene
+from reports.metrics import BOOTSTRAP_RESAMPLES, efficiency, metrics
 
 SETTING_FOLDER = re.compile(r"tau1=(?P<tau1>[0-9.e+-]+)_tau2=(?P<tau2>[0-9.e+-]+)")
 """A setting's folder name, as `setting_folder` writes it."""
@@ -84,18 +85,13 @@ def winner_margins(settings: dict[tuple[float, float], pd.DataFrame], winner: tu
     """MARGIN_COLUMNS per other setting: the winner's mean efficiency at the limit (over the object counts) minus
     the setting's, with a 95 % interval from a seeded bootstrap of the scenes both played, paired and resampled
     within each object count, so the interval shows whether the grid can tell the two apart."""
-    def per_scene(episodes: pd.DataFrame) -> pd.DataFrame:
-        return episodes.assign(success=episodes.success.astype(float),
-                               motions_at_limit=motions_at_limit(episodes.success, episodes.motions))[
-            [*PAIR_KEY, "success", "motions_at_limit"]]
-
     rng = np.random.default_rng(seed)
-    best = per_scene(settings[winner])
+    best = per_scene([settings[winner]])
     rows = []
     for key, episodes in settings.items():
         if key == winner:
             continue
-        both = best.merge(per_scene(episodes), on=list(PAIR_KEY), suffixes=("_a", "_b"), validate="one_to_one")
+        both = best.merge(per_scene([episodes]), on=list(PAIR_KEY), suffixes=("_a", "_b"), validate="one_to_one")
         if both.empty:
             raise GridError(f"tau1={key[0]:g} tau2={key[1]:g} shares no scene with the winner")
         point, draws = [], []
