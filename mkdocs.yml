@@ -53,4 +53,5 @@ nav:
   - CLI reference: cli.md
   - Results:
       - How these pages are made: results/index.md
+      - "Threshold grid under realistic sensing (e9bc812)": results/threshold-grid/index.md
       - "Smoke run: 2 scenes per count (7ba8344)": results/reproduce-2-scenes/index.md

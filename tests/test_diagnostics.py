@@ -41,13 +41,13 @@ def test_rank_correlations_have_the_sign_and_size_built_in():
 
 
 def test_share_differing_from_the_constants_by_hand():
-    # analytic constants 0.3 / 0.5; learned 0.15 / 0.05.
+    # analytic constants 0.3 / 0.5; learned 0.15 / 0.2.
     frame = pd.DataFrame([
         {"tau1": 0.4, "tau2": 0.6, "q_target": 0.35, "q_occlude": 0.8, "scorer": "analytic"},  # constants grasp; rule removes
         {"tau1": 0.4, "tau2": 0.6, "q_target": 0.9, "q_occlude": 0.8, "scorer": "analytic"},  # both grasp
         {"tau1": 0.4, "tau2": 0.6, "q_target": 0.0, "q_occlude": 0.55, "scorer": "analytic"},  # constants remove; rule looks
         {"tau1": 0.0, "tau2": 0.0, "q_target": 0.0, "q_occlude": 0.0, "scorer": "analytic"},  # no candidates: both look
-        {"tau1": 0.3, "tau2": 0.5, "q_target": 0.0, "q_occlude": 0.1, "scorer": "learned"},  # learned constants remove
+        {"tau1": 0.3, "tau2": 0.5, "q_target": 0.0, "q_occlude": 0.25, "scorer": "learned"},  # learned constants remove
         {"tau1": 0.6, "tau2": 0.7, "q_target": 0.0, "q_occlude": 0.55, "scorer": "analytic",  # No-NBV fell back to
          "branch": "remove_occluder"},  # what the constants pick: not counted
     ])

@@ -102,7 +102,7 @@ def _synthetic() -> pd.DataFrame:
 
 def test_decision_context_bins_and_branch_changes_by_hand():
     context = tc.decision_context(_synthetic())
-    assert tc.fixed_thresholds("analytic") == (0.3, 0.5) and tc.fixed_thresholds("learned") == (0.15, 0.05)
+    assert tc.fixed_thresholds("analytic") == (0.3, 0.5) and tc.fixed_thresholds("learned") == (0.15, 0.2)
     assert set(context.scorer) == {"analytic"} and set(context.fixed_tau2) == {0.5}  # no scorer recorded: analytic
     assert list(context.agent) == ["xpgrl"] * 4 + ["fixed-threshold"] + ["xpgrl-no-nbv"] * 2
     assert list(context.columns) == list(tc.CONTEXT_COLUMNS)
@@ -121,7 +121,7 @@ def test_decision_context_bins_and_branch_changes_by_hand():
     table = tc.context_table(context)
     cell = table[(table.method == "xpgrl") & (table.dimension == "objects") & (table["bin"] == "10")].iloc[0]
     assert cell.decisions == 2 and cell.changed_share == 0.5
-    # The constants are the scorer's: with the learned scorer's 0.15 / 0.05 an occluder at 0.4 is removed.
+    # The constants are the scorer's: with the learned scorer's 0.15 / 0.2 an occluder at 0.4 is removed.
     learned = [_decision("xpgrl", 2, 1, 0.0, 0.4, 0.4, 0.5, 10, 0) | {"branch": "next_best_view", "scorer": scorer}
                for scorer in ("learned", "")]
     by_scorer = tc.decision_context(pd.DataFrame(learned).assign(options=["", "scorer=learned"]))

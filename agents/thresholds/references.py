@@ -10,8 +10,9 @@ import numpy as np
 from agents.thresholds.wrappers import SkillEnv, ThresholdEnv
 from perception.grasp_scoring import DEFAULT_SCORER
 
-TUNED_THRESHOLDS = {"learned": (0.15, 0.05), "analytic": (0.3, 0.5)}
-"""Per grasp scorer, the (tau1, tau2) that won the grid search on validation suite 1 (15 scenes per count)."""
+TUNED_THRESHOLDS = {"learned": (0.15, 0.2), "analytic": (0.3, 0.5)}
+"""Per grasp scorer, the (tau1, tau2) that won the grid search on validation suite 1: the learned scorer's under
+`realistic` sensing (25 scenes per count, docs/results/threshold-grid), the analytic one's under `ideal` (15)."""
 
 
 class FixedThresholdAgent:
@@ -22,7 +23,7 @@ class FixedThresholdAgent:
     how much context-dependent thresholds could add over constant ones.
 
     The default thresholds are the scorer's winner of the grid search on the validation suite
-    (`xpgrl tune thresholds --scenes 15 --suite-seed 1 [--scorer analytic]`, `TUNED_THRESHOLDS`; README).
+    (`xpgrl tune thresholds --scenes 25 --suite-seed 1 --sensing realistic`, `TUNED_THRESHOLDS`; docs/results/threshold-grid).
     """
 
     name = "fixed-threshold"
