@@ -60,7 +60,7 @@ def test_markdown_lays_methods_out_by_object_count():
 def _folder(tmp_path: Path, name: str, agents: list[str]) -> Path:
     folder = tmp_path / name
     folder.mkdir()
-    rows = [dict.fromkeys(EPISODE_COLUMNS, "") | {"agent": agent, "objects": 5, "scene": i, "suite_seed": 6,
+    rows = [dict.fromkeys(EPISODE_COLUMNS, "") | {"agent": agent, "objects": 5, "scene": i, "suite_seed": 8,
                                                      "success": True, "motions": 1, "wall_time_s": 1.0, "grasps": 1,
                                                      "removals": 0, "pushes": 0, "camera_moves": 0, "infeasible": 0,
                                                      "target_visible_fraction": 0.5}
@@ -77,7 +77,7 @@ def test_the_command_writes_its_tables_and_refuses_mixed_folders(tmp_path):
     text = (tmp_path / "out" / "tables.md").read_text()
     assert (tmp_path / "out" / "paired.csv").is_file() and "xpgrl minus each" in text
     assert (tmp_path / "out" / "cells.csv").is_file() and out == text + "\n"  # the tables as printed
-    assert text.startswith("## Suite seed 6\n")  # the final suite of the ideal environment by default
+    assert text.startswith("## Suite seed 8\n")  # the final suite of the realistic environment by default
     mixed = _folder(tmp_path, "mixed", ["xpgrl", "random"])
     code, _, err = invoke(["analyse", "final-table", f"both={mixed}"])
     assert code == 2 and err.startswith("error: ") and "both: " in err and "expected one" in err
@@ -90,9 +90,9 @@ def test_the_command_writes_its_tables_and_refuses_mixed_folders(tmp_path):
 
 def test_a_method_spec_names_its_folders(tmp_path):
     a = _folder(tmp_path, "a", ["xpgrl"] * 2)
-    name, seeds = method_records(f"xpgrl={a},{a}", 6)
+    name, seeds = method_records(f"xpgrl={a},{a}", 8)
     assert name == "xpgrl" and [len(s) for s in seeds] == [2, 2]
     with pytest.raises(FinalTableError, match="expected NAME=FOLDER"):
-        method_records("xpgrl", 6)
+        method_records("xpgrl", 8)
     with pytest.raises(FinalTableError, match="0 agents on suite seed 1"):
         method_records(f"xpgrl={a}", 1)

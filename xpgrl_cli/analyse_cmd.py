@@ -12,7 +12,7 @@ import typer
 from perception.suites import (
     ANALYSIS_SUITE_SEED,
     DEMO_SUITE_SEED,
-    IDEAL_FINAL_SUITE_SEED,
+    REALISTIC_FINAL_SUITE_SEED,
     RECALL_SUITE_SEED,
     VALIDATION_SUITE_SEED,
     refusal,
@@ -38,8 +38,9 @@ def final_table(
              "(one folder per training seed: a method's seeds are pooled, and paired per scene by their mean).",
         show_default=False)],
     reference: Annotated[str | None, typer.Option(help="The method the others are paired against.")] = None,
-    suite_seed: Annotated[int, typer.Option(help="Only episodes of this suite count (default: the final suite of the "
-                                                 "ideal environment, `perception.suites`).", min=0)] = IDEAL_FINAL_SUITE_SEED,
+    suite_seed: Annotated[int, typer.Option(help="Only episodes of this suite count (default: the realistic "
+                                                 "environment's final suite, `perception.suites`).", min=0)] =
+    REALISTIC_FINAL_SUITE_SEED,
     out: Annotated[Path | None, typer.Option(help="Also write cells.csv, paired.csv (with --reference) and tables.md "
                                                   "here.")] = None,
 ) -> None:
