@@ -84,12 +84,12 @@ def test_the_policy_class_follows_the_network_config_and_old_configs_stay_gaussi
 
 
 def test_shipped_checkpoints_load_with_the_head_and_input_they_were_trained_with():
-    # The retrained `xpgrl` has the Beta head and the motions-left plane; `xpgrl-no-nbv` is still the old clipped
-    # Gaussian without it (its config predates both keys).
-    expected = {"xpgrl": ("BetaPolicy", True), "xpgrl-no-nbv": ("ActorCriticPolicy", False)}
-    for name, (policy_class, motions_left) in expected.items():
+    # The retrained `xpgrl` and `xpgrl-no-nbv` have the Beta head and the motions-left plane (a config that predates
+    # both keys builds the old clipped Gaussian: the test above).
+    expected = {"xpgrl": ("beta", "BetaPolicy", True), "xpgrl-no-nbv": ("beta", "BetaPolicy", True)}
+    for name, (action_dist, policy_class, motions_left) in expected.items():
         network = json.loads(Path(f"agents/checkpoints/{name}/config.json").read_text())["network"]
-        assert network.get("action_dist", "gaussian") == ("beta" if policy_class == "BetaPolicy" else "gaussian")
+        assert network.get("action_dist", "gaussian") == action_dist
         policy = load_checkpoint(f"agents/checkpoints/{name}", name).model.policy
         assert type(policy).__name__ == policy_class
         assert policy.pi_features_extractor.motions_left_input is motions_left
