@@ -54,4 +54,6 @@ nav:
   - Results:
       - How these pages are made: results/index.md
       - "Threshold grid under realistic sensing (e9bc812)": results/threshold-grid/index.md
+      - "Floor, realistic sensing: tables (16df624)": results/floor/realistic/tables.md
+      - "Floor, ideal sensing: tables (16df624)": results/floor/ideal/tables.md
       - "Smoke run: 2 scenes per count (7ba8344)": results/reproduce-2-scenes/index.md
