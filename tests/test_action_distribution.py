@@ -84,9 +84,10 @@ def test_the_policy_class_follows_the_network_config_and_old_configs_stay_gaussi
 
 
 def test_shipped_checkpoints_load_with_the_head_and_input_they_were_trained_with():
-    # The retrained `xpgrl` and `xpgrl-no-nbv` have the Beta head and the motions-left plane (a config that predates
-    # both keys builds the old clipped Gaussian: the test above).
-    expected = {"xpgrl": ("beta", "BetaPolicy", True), "xpgrl-no-nbv": ("beta", "BetaPolicy", True)}
+    # The retrained `xpgrl` and `xpgrl-no-nbv` have the Beta head and `xpgrl-no-pg` its categorical one, all three with
+    # the motions-left plane (a config that predates both keys builds the old clipped Gaussian: the test above).
+    expected = {"xpgrl": ("beta", "BetaPolicy", True), "xpgrl-no-nbv": ("beta", "BetaPolicy", True),
+                "xpgrl-no-pg": ("categorical", "ActorCriticPolicy", True)}
     for name, (action_dist, policy_class, motions_left) in expected.items():
         network = json.loads(Path(f"agents/checkpoints/{name}/config.json").read_text())["network"]
         assert network.get("action_dist", "gaussian") == action_dist
